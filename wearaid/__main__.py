@@ -1,0 +1,7 @@
+"""``python -m wearaid`` is the ``wearaid`` command."""
+
+import sys
+
+from wearaid.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Audio sinks: simpleaudio (the real device), wav (recorded) and null."""

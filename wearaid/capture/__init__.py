@@ -1,0 +1,1 @@
+"""The eyepiece: stereo cameras and IMUs behind small interfaces, chosen by config."""

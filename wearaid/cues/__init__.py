@@ -1,0 +1,1 @@
+"""Spatialized audio cues: the cue policy, the earcon bank and its profiles."""

@@ -1,0 +1,1 @@
+"""Stereo depth: rectification, semi-global matching, reprojection to an organized cloud."""

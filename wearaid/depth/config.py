@@ -1,0 +1,59 @@
+"""Settings of the depth stage: rectification, semi-global matching, filtering, range."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wearaid.schema import param
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    """OpenCV StereoSGBM and the filters around it (see cv2.StereoSGBM_create)."""
+
+    num_disparities: int = param(
+        64, help="disparity search range; a multiple of 16", unit="px", min=16, max=512
+    )
+    min_disparity: int = param(0, help="smallest disparity searched", unit="px", min=0, max=256)
+    block_size: int = param(5, help="matching window side; odd", unit="px", min=1, max=31)
+    p1_per_channel: int = param(
+        8, help="SGBM P1 = this * block_size^2 (small changes)", min=0, max=1000
+    )
+    p2_per_channel: int = param(
+        32, help="SGBM P2 = this * block_size^2 (large jumps)", min=0, max=4000
+    )
+    uniqueness_ratio: int = param(
+        10, help="margin by which the best match must win", unit="%", min=0, max=100
+    )
+    disp12_max_diff: int = param(
+        1, help="left-right consistency tolerance; -1 disables", unit="px", min=-1, max=64
+    )
+    pre_filter_cap: int = param(31, help="clip of the x-derivative prefilter", min=1, max=63)
+    speckle_window_size: int = param(
+        100, help="largest blob removed as speckle; 0 disables", unit="px", min=0, max=10000
+    )
+    speckle_range: int = param(
+        2, help="disparity variation inside one speckle blob", unit="px", min=0, max=64
+    )
+    mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
+    min_range_m: float = param(
+        0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0
+    )
+    max_range_m: float = param(
+        6.0, help="points farther than this are dropped", unit="m", min=0.5, max=100.0
+    )
+
+    def __post_init__(self) -> None:
+        if self.num_disparities % 16:
+            raise ValueError(
+                f"num_disparities: expected a multiple of 16, got {self.num_disparities!r}"
+            )
+        if self.block_size % 2 == 0:
+            raise ValueError(f"block_size: expected an odd number, got {self.block_size!r}")
+        if self.mode not in ("sgbm", "hh", "sgbm_3way"):
+            raise ValueError(f"mode: expected 'sgbm', 'hh' or 'sgbm_3way', got {self.mode!r}")
+        if self.max_range_m <= self.min_range_m:
+            raise ValueError(
+                f"max_range_m: expected more than min_range_m ({self.min_range_m!r}), "
+                f"got {self.max_range_m!r}"
+            )

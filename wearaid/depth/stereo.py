@@ -1,0 +1,172 @@
+"""From a stereo pair to an organized metric point cloud.
+
+Rectification maps and the matcher are built once from the calibration (:class:`DepthStage`);
+each frame is then remapped, matched with OpenCV's semi-global block matching (its own
+left-right consistency check and speckle filter on), and reprojected through the rectified
+pinhole model into an (H, W, 3) float32 cloud in the left camera's frame, NaN where unknown.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.depth.calibration import StereoCalibration
+from wearaid.depth.config import DepthConfig
+from wearaid.errors import DataError
+
+_SGBM_MODES = {
+    "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
+    "hh": cv2.STEREO_SGBM_MODE_HH,
+    "sgbm_3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+}
+
+
+@dataclass(frozen=True)
+class DepthResult:
+    """The depth stage's output for one frame.
+
+    Attributes
+    ----------
+    points : (H, W, 3) float32, camera frame (x right, y down, z forward), metres, NaN unknown
+    disparity : (H, W) float32, pixels, NaN where invalid
+    K : (3, 3) float64, intrinsics of the rectified left image the points index
+    baseline_m : the rectified baseline
+    left : (H, W) uint8, the rectified left image
+    timings_ms : stage name to milliseconds (rectify, disparity, cloud)
+    """
+
+    points: NDArray[np.float32]
+    disparity: NDArray[np.float32]
+    K: NDArray[np.float64]
+    baseline_m: float
+    left: NDArray[np.uint8]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def _check_image(name: str, image: NDArray[np.uint8], size: tuple[int, int]) -> None:
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
+        raise DataError(
+            f"{name}: expected an (H, W) uint8 grey image, got "
+            f"{getattr(image, 'dtype', type(image).__name__)} of shape "
+            f"{getattr(image, 'shape', None)}"
+        )
+    if (image.shape[1], image.shape[0]) != size:
+        raise DataError(
+            f"{name}: expected {size[0]}x{size[1]} as calibrated, got "
+            f"{image.shape[1]}x{image.shape[0]}"
+        )
+
+
+class DepthStage:
+    """Rectify, match and reproject stereo pairs of one calibrated camera."""
+
+    def __init__(self, calibration: StereoCalibration, config: DepthConfig) -> None:
+        self.calibration = calibration
+        self.config = config
+        width, height = calibration.image_size
+        self._maps: tuple[NDArray[Any], ...] | None = None
+        if calibration.rectified:
+            K = calibration.K1.copy()
+            baseline = calibration.baseline_m
+        else:
+            R1, R2, P1, P2, _, _, _ = cv2.stereoRectify(
+                calibration.K1,
+                calibration.D1,
+                calibration.K2,
+                calibration.D2,
+                (width, height),
+                calibration.R,
+                calibration.T,
+                flags=cv2.CALIB_ZERO_DISPARITY,
+                alpha=0,
+            )
+            m1x, m1y = cv2.initUndistortRectifyMap(
+                calibration.K1, calibration.D1, R1, P1, (width, height), cv2.CV_16SC2
+            )
+            m2x, m2y = cv2.initUndistortRectifyMap(
+                calibration.K2, calibration.D2, R2, P2, (width, height), cv2.CV_16SC2
+            )
+            self._maps = (np.asarray(m1x), np.asarray(m1y), np.asarray(m2x), np.asarray(m2y))
+            K = np.asarray(P1[:3, :3], dtype=np.float64)
+            baseline = float(-P2[0, 3] / P2[0, 0])
+        self.K = K
+        self.baseline_m = baseline
+        bs = config.block_size
+        self._matcher = cv2.StereoSGBM.create(
+            minDisparity=config.min_disparity,
+            numDisparities=config.num_disparities,
+            blockSize=bs,
+            P1=config.p1_per_channel * bs * bs,
+            P2=config.p2_per_channel * bs * bs,
+            disp12MaxDiff=config.disp12_max_diff,
+            preFilterCap=config.pre_filter_cap,
+            uniquenessRatio=config.uniqueness_ratio,
+            speckleWindowSize=config.speckle_window_size,
+            speckleRange=config.speckle_range,
+            mode=_SGBM_MODES[config.mode],
+        )
+        u = (np.arange(width, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0])
+        v = (np.arange(height, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1])
+        self._ray_x = np.broadcast_to(u[None, :], (height, width))
+        self._ray_y = np.broadcast_to(v[:, None], (height, width))
+        self._fb = np.float32(K[0, 0] * baseline)
+
+    def rectify(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8]
+    ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+        """Undistort and rectify a raw pair (identity for an already rectified camera)."""
+        _check_image("left", left, self.calibration.image_size)
+        _check_image("right", right, self.calibration.image_size)
+        if self._maps is None:
+            return left, right
+        m1x, m1y, m2x, m2y = self._maps
+        return (
+            np.asarray(cv2.remap(left, m1x, m1y, cv2.INTER_LINEAR), dtype=np.uint8),
+            np.asarray(cv2.remap(right, m2x, m2y, cv2.INTER_LINEAR), dtype=np.uint8),
+        )
+
+    def disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """Disparity in pixels of a rectified pair, NaN where matching failed."""
+        raw = np.asarray(self._matcher.compute(left, right))
+        disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
+        disp[raw <= self.config.min_disparity * 16] = np.nan
+        return disp
+
+    def reproject(self, disparity: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The organized cloud of a disparity map, range-limited."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = self._fb / disparity
+        z[(z < self.config.min_range_m) | (z > self.config.max_range_m)] = np.nan
+        points = np.empty((*disparity.shape, 3), dtype=np.float32)
+        np.multiply(self._ray_x, z, out=points[..., 0])
+        np.multiply(self._ray_y, z, out=points[..., 1])
+        points[..., 2] = z
+        return points
+
+    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> DepthResult:
+        """Rectify, match and reproject one raw pair, timing each step."""
+        t0 = time.perf_counter()
+        rl, rr = self.rectify(left, right)
+        t1 = time.perf_counter()
+        disp = self.disparity(rl, rr)
+        t2 = time.perf_counter()
+        points = self.reproject(disp)
+        t3 = time.perf_counter()
+        return DepthResult(
+            points=points,
+            disparity=disp,
+            K=self.K,
+            baseline_m=self.baseline_m,
+            left=rl,
+            timings_ms={
+                "rectify": (t1 - t0) * 1e3,
+                "disparity": (t2 - t1) * 1e3,
+                "cloud": (t3 - t2) * 1e3,
+            },
+        )

@@ -1,0 +1,1 @@
+"""The hazard-interpretation layer: planes to steps, stairs, drop-offs and obstacles."""
