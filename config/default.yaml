@@ -5,6 +5,31 @@
 camera:
   backend: opencv
   calibration: /etc/wearaid/calibration.yaml
+  opencv:
+    source: /dev/video0          # side-by-side UVC stereo camera (or the left of two)
+    right_source: ""             # e.g. /dev/video2 for two separate cameras
+    swap_eyes: false
+    width_px: 0                  # 0 keeps the device's size (side by side: both halves)
+    height_px: 0
+    fps: 0.0
+    fourcc: ""                   # e.g. MJPG for full rate over USB 2
+    read_timeout_s: 2.0
+    max_skew_s: 0.010
+    max_dropped_pairs: 30
+    buffer_frames: 1
+  replay: {path: "", right_path: "", realtime: true, fps: 0.0}
+  record: {png_compression: 1, progress_every_frames: 30}
+  calibrate:
+    min_views: 8
+    subpix_window_px: 5
+    subpix_max_iterations: 50
+    subpix_epsilon_px: 0.001
+    refine_intrinsics: true
+    rational_model: false
+    fix_k3: false
+    max_rms_px: 1.0
+    max_row_error_px: 1.0
+    video_frame_step: 15
 
 imu:
   backend: none

@@ -12,6 +12,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TypeAlias
 
 import yaml
 
@@ -19,9 +20,10 @@ from wearaid import __version__
 from wearaid.errors import ConfigError, WearaidError
 
 #: Modules that add sub-commands, in the order they appear in ``wearaid --help``.
-COMMAND_MODULES: tuple[str, ...] = ("wearaid.evaluate.cli",)
+COMMAND_MODULES: tuple[str, ...] = ("wearaid.evaluate.cli", "wearaid.capture.cli")
 
-Subparsers = argparse._SubParsersAction[argparse.ArgumentParser]
+# A string: argparse._SubParsersAction is generic only in the stubs, not at runtime (3.11).
+Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
 
 
 def _config_check(args: argparse.Namespace) -> int:

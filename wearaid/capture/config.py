@@ -1,4 +1,4 @@
-"""Settings of the eyepiece capture and the IMU."""
+"""Settings of the eyepiece capture, its calibration procedure, recording, replay and the IMU."""
 
 from __future__ import annotations
 
@@ -8,15 +8,212 @@ from wearaid.schema import param
 
 
 @dataclass(frozen=True)
+class OpenCVCameraConfig:
+    """A stereo camera read through ``cv2.VideoCapture`` (devices, video files, image sequences).
+
+    With ``right_source`` empty, ``source`` delivers both eyes side by side in one frame (the
+    cheap UVC stereo cameras do); otherwise ``source`` is the left eye and ``right_source`` the
+    right, grabbed together and paired only when their skew is small.
+    """
+
+    source: str = param(
+        "0",
+        help="device index ('0'), device path ('/dev/video0'), video file or image-sequence "
+        "pattern ('dir/left_%06d.png'); the side-by-side source, or the left eye",
+    )
+    right_source: str = param(
+        "", help="the right eye's source for two separate cameras; empty: side by side"
+    )
+    swap_eyes: bool = param(
+        False, help="the left image is the right half (or right_source) of the capture"
+    )
+    width_px: int = param(
+        0,
+        help="frame width requested from each device (side by side: both halves); 0 keeps "
+        "the device's",
+        unit="px",
+        min=0,
+        max=8192,
+    )
+    height_px: int = param(
+        0,
+        help="frame height requested from each device; 0 keeps the device's",
+        unit="px",
+        min=0,
+        max=8192,
+    )
+    fps: float = param(
+        0.0,
+        help="frame rate requested from each device; 0 keeps the device's",
+        unit="Hz",
+        min=0.0,
+        max=240.0,
+    )
+    fourcc: str = param(
+        "",
+        help="pixel format requested from each device, four characters ('MJPG', 'YUYV'); "
+        "empty keeps the device's",
+    )
+    read_timeout_s: float = param(
+        2.0,
+        help="a live device that delivers no frame for this long has stopped (DeviceError)",
+        unit="s",
+        min=0.0,
+        max=60.0,
+        min_exclusive=True,
+    )
+    max_skew_s: float = param(
+        0.010,
+        help="two cameras: a pair whose grab times differ by more is dropped",
+        unit="s",
+        min=0.0,
+        max=1.0,
+    )
+    max_dropped_pairs: int = param(
+        30,
+        help="two cameras: this many pairs dropped in a row for skew is a DeviceError",
+        min=1,
+        max=10000,
+    )
+    buffer_frames: int = param(
+        1,
+        help="frames a live device may queue (1: always the newest, latency beats throughput)",
+        min=1,
+        max=32,
+    )
+
+    def __post_init__(self) -> None:
+        if self.fourcc and (len(self.fourcc) != 4 or not self.fourcc.isascii()):
+            raise ValueError(
+                f"fourcc: expected four ASCII characters such as 'MJPG', or empty, "
+                f"got {self.fourcc!r}"
+            )
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Playing back a recording folder, a side-by-side video file or a pair of image sequences."""
+
+    path: str = param(
+        "",
+        help="a recording folder (from wearaid record), a side-by-side video file, or the "
+        "left image-sequence pattern",
+    )
+    right_path: str = param(
+        "", help="the right image-sequence (or video) pattern when path is the left eye's"
+    )
+    realtime: bool = param(
+        True, help="deliver frames at the recorded speed (false: as fast as they are read)"
+    )
+    fps: float = param(
+        0.0,
+        help="frame rate of a video or image sequence; 0 takes the file's own (recordings "
+        "carry their timestamps)",
+        unit="Hz",
+        min=0.0,
+        max=240.0,
+    )
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """How ``wearaid record`` writes a walk."""
+
+    png_compression: int = param(
+        1, help="PNG zlib level of the recorded images (lossless at every level)", min=0, max=9
+    )
+    progress_every_frames: int = param(
+        30, help="print a progress line every this many frames", min=1, max=100000
+    )
+
+
+@dataclass(frozen=True)
+class CalibrateConfig:
+    """The chessboard stereo calibration of ``wearaid calibrate``."""
+
+    min_views: int = param(
+        8, help="fewest stereo views with the board found in both images", min=3, max=1000
+    )
+    subpix_window_px: int = param(
+        5,
+        help="half-size of the corner refinement window (keep below half a square's size)",
+        unit="px",
+        min=1,
+        max=50,
+    )
+    subpix_max_iterations: int = param(
+        50, help="iterations of the sub-pixel corner refinement", min=1, max=1000
+    )
+    subpix_epsilon_px: float = param(
+        0.001,
+        help="the corner refinement stops when a step moves less than this",
+        unit="px",
+        min=0.0,
+        max=1.0,
+        min_exclusive=True,
+    )
+    refine_intrinsics: bool = param(
+        True,
+        help="stereo calibration refines both cameras' intrinsics jointly with R, T (false: "
+        "keeps each camera's own calibration fixed)",
+    )
+    rational_model: bool = param(
+        False, help="fit 8 distortion coefficients (wide-angle lenses) instead of 5"
+    )
+    fix_k3: bool = param(
+        False, help="hold the third radial coefficient at 0 (narrow lenses, few views)"
+    )
+    max_rms_px: float = param(
+        1.0,
+        help="a stereo RMS reprojection error above this is an error (nothing is written)",
+        unit="px",
+        min=0.0,
+        max=100.0,
+        min_exclusive=True,
+    )
+    max_row_error_px: float = param(
+        1.0,
+        help="after rectification, an RMS vertical offset of matching corners above this is "
+        "an error",
+        unit="px",
+        min=0.0,
+        max=100.0,
+        min_exclusive=True,
+    )
+    video_frame_step: int = param(
+        15,
+        help="--sbs VIDEO: use every this many frames (neighbours are near duplicates)",
+        min=1,
+        max=10000,
+    )
+
+
+@dataclass(frozen=True)
 class CameraConfig:
     """Which stereo camera backend is used and how it is opened."""
 
     backend: str = param("opencv", help="stereo camera backend: sim, opencv or replay")
-    calibration: str = param("", help="path of the stereo calibration YAML (opencv, replay)")
+    calibration: str = param(
+        "",
+        help="path of the stereo calibration YAML (opencv: required unless opened "
+        "uncalibrated; replay: overrides the recording's own)",
+    )
+    opencv: OpenCVCameraConfig = param(
+        factory=OpenCVCameraConfig, help="the cv2.VideoCapture camera"
+    )
+    replay: ReplayConfig = param(factory=ReplayConfig, help="playing back a recorded walk")
+    record: RecordConfig = param(factory=RecordConfig, help="recording a walk")
+    calibrate: CalibrateConfig = param(
+        factory=CalibrateConfig, help="the chessboard stereo calibration"
+    )
 
 
 @dataclass(frozen=True)
 class ImuConfig:
     """Which IMU backend gives the gravity-up vector."""
 
-    backend: str = param("none", help="IMU backend: sim or none (up estimated from the data)")
+    backend: str = param(
+        "none",
+        help="IMU backend: sim, replay (the up vectors of the replayed recording) or none "
+        "(up estimated from the data)",
+    )

@@ -1,0 +1,369 @@
+"""``wearaid calibrate`` and ``wearaid record``: calibrating the eyepiece and recording walks."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.errors import ConfigError, DataError
+
+_IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm"}
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``wearaid calibrate`` and ``wearaid record``."""
+    cal = sub.add_parser(
+        "calibrate",
+        help="stereo calibration from chessboard views (two image folders or a side-by-side video)",
+        description="Find a chessboard in stereo views, calibrate both cameras and their pose, "
+        "check the rectification, and write the calibration as plain YAML.",
+    )
+    src = cal.add_mutually_exclusive_group(required=True)
+    src.add_argument("--left", metavar="DIR", help="folder of left images (paired by sorted name)")
+    src.add_argument("--sbs", metavar="VIDEO", help="side-by-side video (or image sequence)")
+    cal.add_argument("--right", metavar="DIR", help="folder of right images (with --left)")
+    cal.add_argument(
+        "--board", required=True, metavar="COLSxROWS", help="inner corners of the board, e.g. 9x6"
+    )
+    cal.add_argument(
+        "--square", required=True, type=float, metavar="METRES", help="side of one square"
+    )
+    cal.add_argument("--out", required=True, metavar="FILE", help="the calibration YAML to write")
+    cal.add_argument("--config", metavar="PATH", help="config file (camera.calibrate settings)")
+    cal.add_argument(
+        "--min-views", type=int, metavar="N", help="override camera.calibrate.min_views"
+    )
+    cal.add_argument(
+        "--every",
+        type=int,
+        metavar="N",
+        help="--sbs: use every N-th frame (default camera.calibrate.video_frame_step)",
+    )
+    cal.add_argument(
+        "--fix-intrinsics",
+        action="store_true",
+        help="keep each camera's own intrinsics in the stereo fit (default: refine jointly)",
+    )
+    cal.add_argument("--json", action="store_true", help="print the report as JSON")
+    cal.set_defaults(func=_calibrate)
+
+    rec = sub.add_parser(
+        "record",
+        help="record a walk from the configured camera into a replayable folder",
+        description="Save both images (lossless PNG), timestamps, the up vector when an IMU "
+        "gives one and the simulator's truth, in the layout the replay camera plays.",
+    )
+    rec.add_argument("--out", required=True, metavar="DIR", help="the recording folder (new)")
+    rec.add_argument("--duration", type=float, metavar="S", help="seconds of source time")
+    rec.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
+    rec.add_argument("--config", metavar="PATH", help="config file (default config/default.yaml)")
+    rec.add_argument("--scenario", metavar="NAME", help="sim backend: the scenario to walk")
+    rec.add_argument(
+        "--uncalibrated",
+        action="store_true",
+        help="opencv backend: record without a calibration (e.g. chessboard views to calibrate)",
+    )
+    rec.add_argument(
+        "--fast", action="store_true", help="sim and replay: as fast as possible, not in real time"
+    )
+    rec.add_argument("--json", action="store_true", help="print the summary as JSON")
+    rec.set_defaults(func=_record)
+
+
+def _load_config(path: str | None) -> Any:
+    from wearaid.config import load_config
+
+    return load_config(Path(path) if path else None)
+
+
+def _read_grey(path: Path) -> NDArray[np.uint8] | None:
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    return None if image is None else np.asarray(image, dtype=np.uint8)
+
+
+def _folder_views(
+    left_dir: Path, right_dir: Path
+) -> tuple[list[tuple[str, NDArray[np.uint8], NDArray[np.uint8]]], list[str]]:
+    """Pairs of images from two folders, by sorted file name; and the unreadable ones."""
+    for flag, folder in (("--left", left_dir), ("--right", right_dir)):
+        if not folder.is_dir():
+            raise ConfigError(f"{flag}: expected a folder of images, got {str(folder)!r}")
+
+    def images(folder: Path) -> list[Path]:
+        return sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+
+    lefts, rights = images(left_dir), images(right_dir)
+    if len(lefts) != len(rights):
+        raise DataError(
+            f"calibrate: {len(lefts)} images in {str(left_dir)!r} but {len(rights)} in "
+            f"{str(right_dir)!r}; the views are paired by sorted name, so the counts must match"
+        )
+    views, unreadable = [], []
+    for lp, rp in zip(lefts, rights, strict=True):
+        name = lp.name if lp.name == rp.name else f"{lp.name}|{rp.name}"
+        left, right = _read_grey(lp), _read_grey(rp)
+        if left is None or right is None:
+            unreadable.append(name)
+            continue
+        views.append((name, left, right))
+    return views, unreadable
+
+
+def _video_views(
+    video: str, step: int, config: Any
+) -> list[tuple[str, NDArray[np.uint8], NDArray[np.uint8]]]:
+    from wearaid.capture.opencv import VideoSource, parse_source
+    from wearaid.errors import EndOfStream
+
+    source = VideoSource(parse_source(video), config.camera.opencv, key="--sbs", live=False)
+    views = []
+    try:
+        index = 0
+        while True:
+            try:
+                source.grab()
+            except EndOfStream:
+                break
+            if index % step == 0:
+                frame = source.retrieve()
+                if frame.shape[1] % 2:
+                    raise DataError(
+                        f"--sbs: {video!r} is {frame.shape[1]} px wide; an odd width cannot be "
+                        f"split into two side-by-side images"
+                    )
+                half = frame.shape[1] // 2
+                views.append(
+                    (
+                        f"frame {index}",
+                        np.ascontiguousarray(frame[:, :half]),
+                        np.ascontiguousarray(frame[:, half:]),
+                    )
+                )
+            index += 1
+    finally:
+        source.close()
+    return views
+
+
+def _fmt(value: float) -> str:
+    return "-" if math.isnan(value) else f"{value:.3f}"
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from wearaid.capture.calibrate import Chessboard, calibrate_stereo
+
+    config = _load_config(args.config)
+    settings = config.camera.calibrate
+    if args.min_views is not None:
+        if args.min_views < 3:
+            raise ConfigError(f"--min-views: expected an integer >= 3, got {args.min_views!r}")
+        settings = dataclasses.replace(settings, min_views=args.min_views)
+    if args.fix_intrinsics:
+        settings = dataclasses.replace(settings, refine_intrinsics=False)
+    board = Chessboard.parse(args.board, args.square)
+    unreadable: list[str] = []
+    if args.left is not None:
+        if args.right is None:
+            raise ConfigError("--right: required with --left")
+        views, unreadable = _folder_views(Path(args.left), Path(args.right))
+    else:
+        if args.right is not None:
+            raise ConfigError("--right: only with --left, not with --sbs")
+        step = settings.video_frame_step if args.every is None else args.every
+        if step < 1:
+            raise ConfigError(f"--every: expected an integer >= 1, got {step!r}")
+        views = _video_views(args.sbs, step, config)
+    print(
+        f"calibrate: {len(views)} views, board {board.cols}x{board.rows} inner corners "
+        f"of {board.square_m} m",
+        file=sys.stderr,
+    )
+    for name in unreadable:
+        print(f"calibrate: {name}: unreadable image, skipped", file=sys.stderr)
+
+    def progress(line: str) -> None:
+        print(f"calibrate: {line}", file=sys.stderr)
+
+    result = calibrate_stereo(views, board, settings, progress=progress)
+    calib = result.calibration
+    rect_note = (
+        "refined jointly in the stereo fit"
+        if result.refined_intrinsics
+        else ("fixed at each camera's own calibration")
+    )
+    summary = {
+        "views": len(views) + len(unreadable),
+        "used_views": result.used_views,
+        "not_found": [v.name for v in result.views if not v.used],
+        "unreadable": unreadable,
+        "rms_px": result.rms_px,
+        "left_rms_px": result.left_rms_px,
+        "right_rms_px": result.right_rms_px,
+        "rectified_row_error_rms_px": result.row_error_rms_px,
+        "rectified_row_error_max_px": result.row_error_max_px,
+        "intrinsics": "refined" if result.refined_intrinsics else "fixed",
+        "image_size": list(calib.image_size),
+        "focal_px": [
+            float(calib.K1[0, 0]),
+            float(calib.K1[1, 1]),
+            float(calib.K2[0, 0]),
+            float(calib.K2[1, 1]),
+        ],
+        "baseline_m": calib.baseline_m,
+        "problems": result.problems,
+        "out": None if result.problems else str(args.out),
+        "per_view": [
+            {
+                "name": v.name,
+                "found_left": v.found_left,
+                "found_right": v.found_right,
+                "used": v.used,
+                "error_left_px": None if math.isnan(v.error_left_px) else v.error_left_px,
+                "error_right_px": None if math.isnan(v.error_right_px) else v.error_right_px,
+            }
+            for v in result.views
+        ],
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        width = max([4, *(len(v.name) for v in result.views)])
+        print(f"{'view':<{width}}  left       right      used  err L px  err R px")
+        for v in result.views:
+            print(
+                f"{v.name:<{width}}  {'found' if v.found_left else 'not found':<9}  "
+                f"{'found' if v.found_right else 'not found':<9}  {'yes' if v.used else 'no':<4}  "
+                f"{_fmt(v.error_left_px):>8}  {_fmt(v.error_right_px):>8}"
+            )
+        for name in unreadable:
+            print(f"{name:<{width}}  unreadable")
+        print(f"views used             {result.used_views} of {summary['views']}")
+        print(f"stereo RMS error       {result.rms_px:.3f} px (intrinsics {rect_note})")
+        print(
+            f"per-camera RMS error   left {result.left_rms_px:.3f} px, "
+            f"right {result.right_rms_px:.3f} px"
+        )
+        print(
+            f"rectified row error    RMS {result.row_error_rms_px:.3f} px, "
+            f"max {result.row_error_max_px:.3f} px"
+        )
+        print(
+            f"focal length           left {calib.K1[0, 0]:.2f} x {calib.K1[1, 1]:.2f} px, "
+            f"right {calib.K2[0, 0]:.2f} x {calib.K2[1, 1]:.2f} px"
+        )
+        print(f"baseline               {calib.baseline_m * 1000:.2f} mm")
+    if result.problems:
+        for problem in result.problems:
+            print(f"wearaid: error: calibrate: {problem}", file=sys.stderr)
+        print(f"calibrate: nothing written to {args.out}", file=sys.stderr)
+        return 1
+    # Validate what is written the way every reader will load it.
+    from wearaid.depth.calibration import StereoCalibration
+
+    StereoCalibration.from_mapping(calib.to_mapping(), source="calibrate result")
+    calib.save(Path(args.out))
+    print(f"calibrate: wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    from wearaid.capture.opencv import OpenCVStereoCamera
+    from wearaid.capture.record import record_walk
+    from wearaid.capture.recording import RecordingWriter
+    from wearaid.capture.registry import open_camera, open_imu
+    from wearaid.capture.replay import RecordingCamera
+
+    config = _load_config(args.config)
+    backend = config.camera.backend
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"--duration: expected seconds > 0, got {args.duration!r}")
+    if args.frames is not None and args.frames < 1:
+        raise ConfigError(f"--frames: expected an integer >= 1, got {args.frames!r}")
+    if args.scenario is not None and backend != "sim":
+        raise ConfigError(
+            f"--scenario: only for camera.backend 'sim', the config selects {backend!r}"
+        )
+    options: dict[str, Any] = {}
+    if backend == "sim":
+        if args.scenario is not None:
+            options["scenario"] = args.scenario
+        if args.duration is not None:
+            options["duration_s"] = args.duration
+        if args.fast:
+            options["realtime"] = False
+    elif backend == "opencv":
+        options["calibrated"] = not args.uncalibrated
+    elif backend == "replay":
+        options["calibrated"] = not args.uncalibrated
+        if args.fast:
+            options["realtime"] = False
+    camera = open_camera(config, **options)
+    try:
+        imu_options = {"camera": camera} if config.imu.backend == "replay" else {}
+        imu = open_imu(config, **imu_options)
+        try:
+            try:
+                calibration = camera.calibration
+            except ConfigError:
+                calibration = None
+            fps = 0.0
+            source: dict[str, Any] = {"backend": backend, "imu": config.imu.backend}
+            if isinstance(camera, OpenCVStereoCamera):
+                fps = camera.frame_rate_hz
+                source.update(
+                    left=config.camera.opencv.source, right=config.camera.opencv.right_source
+                )
+            elif isinstance(camera, RecordingCamera):
+                fps = camera.info.fps
+                source["replayed"] = str(camera.root)
+            elif backend == "sim":
+                fps = float(config.sim.rig.fps)
+                source["scenario"] = args.scenario or config.sim.scenario
+            elif backend == "replay":
+                source["replayed"] = config.camera.replay.path
+
+            def progress(frames: int, span_s: float) -> None:
+                if frames % config.camera.record.progress_every_frames == 0:
+                    print(f"record: {frames} frames, {span_s:.1f} s", file=sys.stderr)
+
+            with RecordingWriter(
+                Path(args.out),
+                calibration=calibration,
+                source=source,
+                fps=fps,
+                png_compression=config.camera.record.png_compression,
+            ) as writer:
+                summary = record_walk(
+                    camera,
+                    writer,
+                    imu=imu,
+                    duration_s=args.duration,
+                    max_frames=args.frames,
+                    progress=progress,
+                )
+        finally:
+            if imu is not None:
+                imu.close()
+    finally:
+        camera.close()
+    if args.json:
+        print(json.dumps({**dataclasses.asdict(summary), "root": str(summary.root)}, indent=2))
+    else:
+        print(f"recording        {summary.root}")
+        print(f"frames           {summary.frames}")
+        print(f"source time      {summary.span_s:.2f} s")
+        print(f"wall time        {summary.wall_s:.2f} s")
+        print(f"with up vector   {summary.with_up}")
+        print(f"with truth       {summary.with_truth}")
+        print(f"ended by         {summary.ended_by}")
+        print(f"calibration      {'stored' if calibration is not None else 'none'}")
+    return 0
