@@ -71,5 +71,38 @@ audio:
   sample_rate_hz: 44100
 
 belt:
+  # A pyserial URL or device path (the udev rule's stable name), or `emulator` (sim.yaml).
   port: /dev/wearaid-belt
-  motors: 8
+  motors: 8                      # motor 0 front centre, increasing clockwise seen from above
+  link:                          # firmware_bridge/PROTOCOL.md, "Timing"; belt fail-safe 0.5 s
+    baudrate: 115200
+    heartbeat_period_s: 0.1
+    ack_timeout_s: 0.1
+    retries: 2
+    connect_timeout_s: 3.0
+    reconnect_initial_s: 0.05
+    reconnect_max_s: 0.8
+  policy:
+    max_hazards: 2
+    min_confidence: 0.5
+    near_m: 0.5                  # nearer: max_intensity, near_period_s
+    far_m: 4.0                   # farther: not signalled; at far_m: min_intensity, far_period_s
+    max_intensity: 1.0
+    min_intensity: 0.35
+    near_period_s: 0.15
+    far_period_s: 0.6
+    blend_two_motors: true
+    blend_min_share: 0.2
+    min_resend_interval_s: 0.3
+    intensity_step: 0.1
+    period_step_s: 0.05
+  patterns:                      # one warning burst per hazard type
+    drop_off: {pulses: 4, duty: 0.7, period_scale: 0.75, intensity_scale: 1.0, repeat_interval_s: 1.5}
+    step_down: {pulses: 3, duty: 0.6, period_scale: 0.9, intensity_scale: 1.0, repeat_interval_s: 2.0}
+    stairs_down: {pulses: 5, duty: 0.6, period_scale: 0.6, intensity_scale: 1.0, repeat_interval_s: 2.0}
+    step_up: {pulses: 2, duty: 0.4, period_scale: 1.0, intensity_scale: 0.8, repeat_interval_s: 2.0}
+    stairs_up: {pulses: 4, duty: 0.4, period_scale: 0.6, intensity_scale: 0.8, repeat_interval_s: 2.0}
+    obstacle: {pulses: 3, duty: 0.3, period_scale: 1.0, intensity_scale: 0.9, repeat_interval_s: 2.0}
+    head_obstacle: {pulses: 4, duty: 0.3, period_scale: 0.6, intensity_scale: 1.0, repeat_interval_s: 2.0}
+    wall: {pulses: 1, duty: 0.8, period_scale: 1.5, intensity_scale: 0.6, repeat_interval_s: 3.0}
+  vision_offline: {intensity: 0.5, on_s: 0.6, off_s: 0.4, pulses: 2, repeat_interval_s: 5.0}

@@ -12,4 +12,5 @@ audio:
   backend: wav
 
 belt:
+  # Start the belt emulator (python -m firmware_bridge.emulator --pty) and connect to it.
   port: emulator

@@ -20,7 +20,11 @@ from wearaid import __version__
 from wearaid.errors import ConfigError, WearaidError
 
 #: Modules that add sub-commands, in the order they appear in ``wearaid --help``.
-COMMAND_MODULES: tuple[str, ...] = ("wearaid.evaluate.cli", "wearaid.capture.cli")
+COMMAND_MODULES: tuple[str, ...] = (
+    "wearaid.evaluate.cli",
+    "wearaid.capture.cli",
+    "wearaid.belt.cli",
+)
 
 # A string: argparse._SubParsersAction is generic only in the stubs, not at runtime (3.11).
 Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
