@@ -330,10 +330,11 @@ def test_realtime_replay_keeps_the_recorded_spacing(tmp_path: Path) -> None:
     elapsed = time.monotonic() - start
     span = original.frames[-1].source_t_s - original.frames[0].source_t_s
     assert len(frames) == 5
-    # Delivery times keep at least the recorded gaps (a lower bound: a busy machine is later).
-    gaps = np.diff([f.t_s for f in frames])
-    recorded = np.diff([f.source_t_s for f in original.frames])
-    assert np.all(gaps >= recorded - 2e-3)
+    # Each frame leaves no earlier than its recorded time after the first (a lower bound: a busy
+    # machine is later; a late frame is followed by a shorter gap, keeping to the schedule).
+    delivered = np.array([f.t_s for f in frames]) - frames[0].t_s
+    recorded = np.array([f.source_t_s for f in original.frames]) - original.frames[0].source_t_s
+    assert np.all(delivered >= recorded - 2e-3)
     assert elapsed >= span - 2e-3
 
 
@@ -597,3 +598,74 @@ def test_recorded_simulated_walk_replays_bit_identically(tmp_path: Path) -> None
         replayed = read_all(replay)
         assert replay.calibration.baseline_m == pytest.approx(0.12)
     assert_identical_streams(replayed, live)
+
+
+def test_truth_of_the_wrong_dtype_is_refused_when_recorded(tmp_path: Path) -> None:
+    frame = ScriptedCamera(1).frames[0]
+    assert frame.truth is not None
+    bad = StereoFrame(
+        frame.left,
+        frame.right,
+        frame.t_s,
+        frame.source_t_s,
+        0,
+        frame.up,
+        FrameTruth(
+            frame.truth.depth.astype(np.float64),
+            frame.truth.labels,
+            frame.truth.planes,
+            frame.truth.world_from_camera,
+            frame.truth.up,
+        ),
+    )
+    with (
+        RecordingWriter(tmp_path / "rec", calibration=None, source={}, fps=0.0) as writer,
+        pytest.raises(DataError, match=r"frame 0: truth.depth: expected float32"),
+    ):
+        writer.write(bad)
+
+
+# --- one contract, every camera backend that runs here ---------------------------------------
+
+
+def _opencv_sbs(tmp_path: Path) -> StereoCamera:
+    video = tmp_path / "sbs.avi"
+    write_video(video, [np.hstack(p) for p in textured_pairs(4)])
+    return open_camera(camera_config(tmp_path, source=str(video)))
+
+
+def _opencv_pair(tmp_path: Path) -> StereoCamera:
+    for i, (left, right) in enumerate(textured_pairs(4)):
+        cv2.imwrite(str(tmp_path / f"l{i:03d}.png"), left)
+        cv2.imwrite(str(tmp_path / f"r{i:03d}.png"), right)
+    return open_camera(
+        camera_config(
+            tmp_path,
+            source=str(tmp_path / "l%03d.png"),
+            right_source=str(tmp_path / "r%03d.png"),
+        )
+    )
+
+
+def _replay_recording(tmp_path: Path) -> StereoCamera:
+    record_scripted(tmp_path / "walk", n=4)
+    return open_camera(replay_config(tmp_path / "walk"))
+
+
+@pytest.mark.parametrize("opener", [_opencv_sbs, _opencv_pair, _replay_recording])
+def test_camera_contract(opener: Any, tmp_path: Path) -> None:
+    camera = opener(tmp_path)
+    with camera:
+        size = camera.calibration.image_size
+        frames = read_all(camera)
+        with pytest.raises(EndOfStream):
+            camera.read()
+    camera.close()  # a second close is harmless
+    assert len(frames) == 4
+    assert [f.index for f in frames] == [0, 1, 2, 3]
+    for frame in frames:
+        assert frame.left.dtype == np.uint8 and frame.left.ndim == 2
+        assert frame.left.shape == frame.right.shape == (size[1], size[0])
+        assert frame.left.flags["C_CONTIGUOUS"] and frame.right.flags["C_CONTIGUOUS"]
+    source_times = [f.source_t_s for f in frames]
+    assert source_times == sorted(source_times)

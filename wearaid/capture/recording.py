@@ -199,6 +199,7 @@ class RecordingWriter:
             truth_rel = f"truth/{name}.npz"
             (self.root / "truth").mkdir(exist_ok=True)
             t = frame.truth
+            _check_truth(t, size, f"{self.root}: frame {frame.index}: truth")
             np.savez_compressed(
                 self.root / truth_rel,
                 depth=t.depth,
@@ -433,17 +434,33 @@ def read_image(root: Path, rel: str, size: tuple[int, int], where: str) -> NDArr
     return np.asarray(image, dtype=np.uint8)
 
 
-def read_truth(root: Path, rel: str, size: tuple[int, int], where: str) -> FrameTruth:
-    """Read one recorded truth file back into a FrameTruth, checking keys, shapes and dtypes."""
-    path = root / rel
+def _truth_layout(size: tuple[int, int]) -> dict[str, tuple[tuple[int, ...], type[np.generic]]]:
     width, height = size
-    expected: dict[str, tuple[tuple[int, ...], type[np.generic]]] = {
+    return {
         "depth": ((height, width), np.float32),
         "labels": ((height, width), np.uint8),
         "planes": ((height, width), np.int32),
         "world_from_camera": ((4, 4), np.float64),
         "up": ((3,), np.float64),
     }
+
+
+def _check_truth(truth: FrameTruth, size: tuple[int, int], where: str) -> None:
+    """Refuse at record time what the replay would refuse: the FrameTruth shapes and dtypes."""
+    for key, (shape, dtype) in _truth_layout(size).items():
+        arr = getattr(truth, key)
+        if not isinstance(arr, np.ndarray) or arr.shape != shape or arr.dtype != dtype:
+            raise DataError(
+                f"{where}.{key}: expected {np.dtype(dtype).name} of shape {shape}, got "
+                f"{getattr(arr, 'dtype', type(arr).__name__)} of shape "
+                f"{getattr(arr, 'shape', None)}"
+            )
+
+
+def read_truth(root: Path, rel: str, size: tuple[int, int], where: str) -> FrameTruth:
+    """Read one recorded truth file back into a FrameTruth, checking keys, shapes and dtypes."""
+    path = root / rel
+    expected = _truth_layout(size)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {key: np.array(data[key]) for key in _TRUTH_KEYS if key in data.files}
