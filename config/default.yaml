@@ -63,12 +63,275 @@ planes:
 hazards:
   corridor_half_width_m: 0.6
 
+# How hazards become sounds (wearaid/cues/config.py documents every key). Tune by ear with
+# `wearaid cues preview --hazard step_down --bearing 30 --distance 1.2 --out /tmp/p.wav` and
+# `wearaid cues demo --out /tmp/demo.wav`. Urgency level i applies within distances_m[i]; the
+# lists are parallel and rate, pitch and level must not fall as the hazard gets nearer.
 cues:
   max_concurrent: 2
+  min_confidence: 0.5
+  recue_bearing_deg: 30.0
+  forget_after_s: 5.0
+  spatial:
+    head_radius_m: 0.0875
+    speed_of_sound_mps: 343.0
+    bearing_bin_deg: 15.0
+    max_bearing_deg: 90.0
+    shadow_alpha_min: 0.1
+    shadow_theta_min_deg: 150.0
+    pad_ms: 2.0
+  speech:
+    enabled: true
+    command: espeak-ng
+    voice: en
+    words_per_minute: 175
+    gain_db: -9.0
+    timeout_s: 10.0
+  profiles:
+    step_up:
+      earcon:
+        waveform: triangle
+        base_frequency_hz: 520.0
+        pattern_ms: [50.0, 30.0, 70.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -12.0
+      urgency:
+        distances_m: [4.0, 2.5, 1.5, 0.8]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 2.0
+      elevation_pitch_factor: 1.0
+      phrase: step up
+    step_down:
+      earcon:
+        waveform: square
+        base_frequency_hz: 330.0
+        pattern_ms: [70.0, 30.0, 50.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -12.0
+      urgency:
+        distances_m: [4.0, 2.5, 1.5, 0.8]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 2.0
+      elevation_pitch_factor: 1.0
+      phrase: step down
+    stairs_up:
+      earcon:
+        waveform: triangle
+        base_frequency_hz: 520.0
+        pattern_ms: [30.0, 20.0, 30.0, 20.0, 30.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -12.0
+      urgency:
+        distances_m: [4.0, 2.5, 1.5, 0.8]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 2.0
+      elevation_pitch_factor: 1.0
+      phrase: stairs up
+    stairs_down:
+      earcon:
+        waveform: square
+        base_frequency_hz: 330.0
+        pattern_ms: [30.0, 20.0, 30.0, 20.0, 30.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -12.0
+      urgency:
+        distances_m: [5.0, 3.0, 1.8, 1.0]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 2.0
+      elevation_pitch_factor: 1.0
+      phrase: stairs down
+    drop_off:
+      earcon:
+        waveform: square
+        base_frequency_hz: 220.0
+        pattern_ms: [100.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -10.0
+      urgency:
+        distances_m: [5.0, 3.0, 1.8, 1.0]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 1.5
+      elevation_pitch_factor: 1.0
+      phrase: drop off
+    obstacle:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 440.0
+        pattern_ms: [50.0, 40.0, 50.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -12.0
+      urgency:
+        distances_m: [4.0, 2.5, 1.5, 0.8]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 2.0
+      elevation_pitch_factor: 1.0
+      phrase: obstacle
+    head_obstacle:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 700.0
+        pattern_ms: [40.0, 30.0, 40.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -12.0
+      urgency:
+        distances_m: [4.0, 2.5, 1.5, 0.8]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 2.0
+      elevation_pitch_factor: 1.3
+      phrase: head high
+    wall:
+      earcon:
+        waveform: noise
+        base_frequency_hz: 2500.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [4.0, 2.5, 1.5, 0.8]
+        rate_hz: [2.0, 3.0, 4.0, 6.0]
+        pitch_factor: [1.0, 1.12, 1.26, 1.5]
+        level_db: [-9.0, -6.0, -3.0, 0.0]
+      burst_s: 0.6
+      repeat_interval_s: 3.0
+      elevation_pitch_factor: 1.0
+      phrase: wall
+    system_ready:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 660.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: ready
+    vision_offline:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 300.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: vision offline
+    vision_restored:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 660.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: vision back
+    belt_offline:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 300.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: belt offline
+    belt_restored:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 660.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: belt back
+    audio_restored:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 660.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: sound back
 
 audio:
   backend: simpleaudio
   sample_rate_hz: 44100
+  probe_s: 0.02
+  wav_dir: out/audio
 
 belt:
   # A pyserial URL or device path (the udev rule's stable name), or `emulator` (sim.yaml).

@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "wearaid.evaluate.cli",
     "wearaid.capture.cli",
     "wearaid.belt.cli",
+    "wearaid.cues.cli",
 )
 
 # A string: argparse._SubParsersAction is generic only in the stubs, not at runtime (3.11).
