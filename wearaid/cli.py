@@ -21,6 +21,7 @@ from wearaid.errors import ConfigError, WearaidError
 
 #: Modules that add sub-commands, in the order they appear in ``wearaid --help``.
 COMMAND_MODULES: tuple[str, ...] = (
+    "wearaid.sim.cli",
     "wearaid.evaluate.cli",
     "wearaid.capture.cli",
     "wearaid.belt.cli",

@@ -48,11 +48,131 @@ class SimNoiseConfig:
 
 
 @dataclass(frozen=True)
+class SimLightConfig:
+    """Default lighting of a scenario (a scenario's ``lighting:`` overrides it)."""
+
+    sun_elevation_deg: float = param(
+        45.0, help="sun's height above the horizon", unit="deg", min=5.0, max=90.0
+    )
+    sun_azimuth_deg: float = param(
+        -120.0,
+        help="sun's direction, 0 = +z, positive toward +x",
+        unit="deg",
+        min=-180.0,
+        max=180.0,
+    )
+    ambient: float = param(0.35, help="sky light as a fraction of full sunlight", min=0.0, max=1.0)
+    exposure: float = param(
+        230.0, help="grey level of a white surface in full sun", min=10.0, max=400.0
+    )
+    target_grey: float = param(
+        105.0,
+        help="auto-exposure: mean grey level of the left image (0: fixed exposure)",
+        min=0.0,
+        max=250.0,
+    )
+    sky_zenith: float = param(175.0, help="grey level of the sky overhead", min=0.0, max=255.0)
+    sky_horizon: float = param(
+        235.0, help="grey level of the sky at the horizon", min=0.0, max=255.0
+    )
+    penumbra_deg: float = param(
+        1.5,
+        help="angular softness of shadow edges (sun disc plus blur)",
+        unit="deg",
+        min=0.1,
+        max=20.0,
+    )
+
+
+@dataclass(frozen=True)
+class SimRenderConfig:
+    """How surfaces are sampled."""
+
+    texel_m: float = param(
+        0.008,
+        help="size of one texel of the finest texture level",
+        unit="m",
+        min=0.001,
+        max=0.1,
+    )
+    texture_px: int = param(
+        512,
+        help="side of each material's texture tile (a power of two)",
+        unit="px",
+        min=64,
+        max=4096,
+    )
+    macro_texel_m: float = param(
+        0.2,
+        help="texel of the large-scale brightness variation that hides tiling",
+        unit="m",
+        min=0.01,
+        max=5.0,
+    )
+    near_m: float = param(
+        0.05,
+        help="nearest depth that is rendered",
+        unit="m",
+        min=0.001,
+        max=1.0,
+        min_exclusive=True,
+    )
+    far_m: float = param(200.0, help="extent of the ground plane", unit="m", min=5.0, max=5000.0)
+    horizontal_tolerance_deg: float = param(
+        15.0,
+        help="a surface within this of level is labelled horizontal",
+        unit="deg",
+        min=0.0,
+        max=45.0,
+    )
+    vertical_tolerance_deg: float = param(
+        15.0,
+        help="a surface within this of plumb is labelled vertical",
+        unit="deg",
+        min=0.0,
+        max=45.0,
+    )
+
+    def __post_init__(self) -> None:
+        if self.texture_px & (self.texture_px - 1):
+            raise ValueError(f"texture_px: expected a power of two, got {self.texture_px!r}")
+
+
+@dataclass(frozen=True)
+class SimWalkerConfig:
+    """How the simulated walker's body carries the eyepiece."""
+
+    height_smoothing_s: float = param(
+        0.3,
+        help="time over which the head follows a change of walkable height",
+        unit="s",
+        min=0.0,
+        max=3.0,
+    )
+    step_hz: float = param(
+        1.8,
+        help="step frequency (head bob and pitch; roll at half of it)",
+        unit="Hz",
+        min=0.2,
+        max=4.0,
+    )
+    scan_period_s: float = param(
+        4.5, help="period of the slow side-to-side head scanning", unit="s", min=0.5, max=60.0
+    )
+    turn_duration_s: float = param(
+        1.0, help="time a heading change of walk.turns takes", unit="s", min=0.0, max=10.0
+    )
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """The simulator: rig, noise, default pose and reproducibility."""
 
     rig: SimRigConfig = param(factory=SimRigConfig, help="the simulated stereo rig")
     noise: SimNoiseConfig = param(factory=SimNoiseConfig, help="image and IMU noise")
+    light: SimLightConfig = param(factory=SimLightConfig, help="default lighting")
+    render: SimRenderConfig = param(factory=SimRenderConfig, help="surface sampling")
+    walker: SimWalkerConfig = param(factory=SimWalkerConfig, help="the walker's gait")
     camera_height_m: float = param(
         1.65, help="eyepiece height above the ground", unit="m", min=0.3, max=2.5
     )

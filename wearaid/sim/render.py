@@ -1,0 +1,527 @@
+"""Ray casting of a scenario into a rectified stereo pair with per-pixel ground truth.
+
+Both cameras are the ideal pinhole rig of :meth:`StereoCalibration.ideal` (its K exactly), the
+right one ``sim.rig.baseline_m`` along the left camera's +x. Rays are cast for every pixel at
+once with numpy; the loop is over faces, each limited to the image rectangle its polygon
+projects into (and skipped when seen from behind), which is what keeps a frame within a few
+tens of milliseconds.
+
+Shading is Lambertian under a sun and an ambient sky, with soft shadows of out-of-view tree
+crowns and buildings and hard shadows of the scene's own blocks, textures sampled by pixel
+footprint from mip pyramids, vignetting, a darker right camera and independent sensor noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.capture.base import LABEL_NONE
+from wearaid.depth.calibration import StereoCalibration
+from wearaid.sim.config import SimConfig
+from wearaid.sim.geometry import Face, Scene
+from wearaid.sim.scenario import BuildingShade, CanopyShade, Scenario
+from wearaid.sim.textures import (
+    leaves_pyramid,
+    macro_tile,
+    sample_bilinear,
+    sample_trilinear,
+    texture_atlas,
+)
+from wearaid.sim.walker import camera_pose, scene_of, up_in_camera
+
+#: Texel of the leaf-occlusion pattern of tree crowns.
+_LEAF_TEXEL_M = 0.04
+#: Softness of a tree crown's rim relative to its radius.
+_CROWN_RIM_FRACTION = 0.15
+#: Surfaces seen this close to edge-on are sampled as if at this cosine (limits blur).
+_MIN_COS_INCIDENCE = 0.05
+#: Offset along a shadow ray that keeps a surface from shadowing itself.
+_SHADOW_EPS_M = 1e-3
+
+
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One rendered stereo pair with its ground truth.
+
+    Attributes
+    ----------
+    left, right : (H, W) uint8 rectified grey images
+    depth : (H, W) float32 metres along the left camera's optical axis, NaN where nothing is hit
+    labels : (H, W) uint8 LABEL_* (1 horizontal, 2 vertical, 3 other, 0 sky)
+    planes : (H, W) int32 id of the planar face hit, -1 for sky and curved surfaces
+    world_from_camera : (4, 4) float64 pose of the left camera in the scenario's world
+    up_true : (3,) float64 gravity-up unit vector in the camera frame
+    up_imu : (3,) float64 the same as an IMU reports it (tilted by sim.noise.imu_sigma_deg)
+    t_s : the walk time rendered
+    """
+
+    left: NDArray[np.uint8]
+    right: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    labels: NDArray[np.uint8]
+    planes: NDArray[np.int32]
+    world_from_camera: NDArray[np.float64]
+    up_true: NDArray[np.float64]
+    up_imu: NDArray[np.float64]
+    t_s: float
+
+
+def rig_calibration(sim: SimConfig) -> StereoCalibration:
+    """The simulated rig's ideal, rectified calibration."""
+    rig = sim.rig
+    return StereoCalibration.ideal(rig.width_px, rig.height_px, rig.hfov_deg, rig.baseline_m)
+
+
+@dataclass
+class _Hits:
+    depth: NDArray[np.float32]  # (H, W), inf where nothing was hit
+    hit: NDArray[np.int32]  # (H, W), face index, len(faces) + cylinder index, or -1
+
+
+def _clip_near(points_cam: NDArray[np.float64], near: float) -> NDArray[np.float64]:
+    """Sutherland-Hodgman clip of a polygon (K, 3) against the plane z = near."""
+    out = []
+    n = len(points_cam)
+    for i in range(n):
+        p, q = points_cam[i], points_cam[(i + 1) % n]
+        p_in, q_in = p[2] >= near, q[2] >= near
+        if p_in:
+            out.append(p)
+        if p_in != q_in:
+            s = (near - p[2]) / (q[2] - p[2])
+            out.append(p + s * (q - p))
+    return np.array(out) if out else np.empty((0, 3))
+
+
+class Renderer:
+    """Renders one scenario with one configuration (geometry and rays prepared once)."""
+
+    def __init__(self, scenario: Scenario, sim: SimConfig) -> None:
+        self.scenario = scenario
+        self.sim = sim
+        self.scene: Scene = scene_of(scenario, sim)
+        self.calibration = rig_calibration(sim)
+        K = self.calibration.K1
+        self.f = float(K[0, 0])
+        self.cx, self.cy = float(K[0, 2]), float(K[1, 2])
+        w, h = sim.rig.width_px, sim.rig.height_px
+        self.size = (h, w)
+        self.ray_x = ((np.arange(w) - self.cx) / self.f).astype(np.float32)
+        self.ray_y = ((np.arange(h) - self.cy) / self.f).astype(np.float32)
+        self.ray_len = np.sqrt(self.ray_x[None, :] ** 2 + self.ray_y[:, None] ** 2 + 1.0).astype(
+            np.float32
+        )
+        faces = self.scene.faces
+        n_f, n_c = len(faces), len(self.scene.cylinders)
+        self.normal = np.zeros((n_f + n_c, 3), np.float32)
+        self.axis_u = np.zeros((n_f + n_c, 3), np.float32)
+        self.axis_v = np.zeros((n_f + n_c, 3), np.float32)
+        self.material = np.zeros(n_f + n_c, np.int32)
+        self.label = np.zeros(n_f + n_c, np.uint8)
+        self.plane = np.full(n_f + n_c, -1, np.int32)
+        for i, face in enumerate(faces):
+            self.normal[i], self.axis_u[i], self.axis_v[i] = face.normal, face.axis_u, face.axis_v
+            self.material[i], self.label[i], self.plane[i] = face.material, face.label, i
+        for j, cyl in enumerate(self.scene.cylinders):
+            self.material[n_f + j] = cyl.material
+            self.label[n_f + j] = 2  # LABEL_VERTICAL: a pole's mantle is plumb
+        self.lowest_y = min(float(f.vertices[:, 1].min()) for f in faces if f.walkable)
+        light = sim.light
+        lighting = scenario.lighting
+        elev = math.radians(
+            lighting.sun_elevation_deg
+            if lighting.sun_elevation_deg is not None
+            else light.sun_elevation_deg
+        )
+        azim = math.radians(
+            lighting.sun_azimuth_deg
+            if lighting.sun_azimuth_deg is not None
+            else light.sun_azimuth_deg
+        )
+        self.sun = np.array(
+            [math.cos(elev) * math.sin(azim), math.sin(elev), math.cos(elev) * math.cos(azim)]
+        )
+        self.ambient = lighting.ambient if lighting.ambient is not None else light.ambient
+        self.tan_penumbra = math.tan(math.radians(light.penumbra_deg))
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((xx - self.cx) ** 2 + (yy - self.cy) ** 2) / (self.cx**2 + self.cy**2)
+        self.vignette = (1.0 - sim.noise.vignetting * r2).astype(np.float32)
+
+    # -- geometry -------------------------------------------------------------------------
+
+    def _window(
+        self,
+        points_world: NDArray[np.float64],
+        origin: NDArray[np.float64],
+        rot: NDArray[np.float64],
+        *,
+        polygon: bool,
+    ) -> tuple[int, int, int, int] | None:
+        """Pixel rectangle (r0, r1, c0, c1) that the points (a polygon, or a cloud) cover."""
+        near = self.sim.render.near_m
+        cam = (points_world - origin) @ rot
+        if polygon:
+            cam = _clip_near(cam, near)
+        elif np.any(cam[:, 2] < near):
+            h, w = self.size
+            return (0, h, 0, w) if np.any(cam[:, 2] >= near) else None
+        if len(cam) == 0:
+            return None
+        u = self.f * cam[:, 0] / cam[:, 2] + self.cx
+        v = self.f * cam[:, 1] / cam[:, 2] + self.cy
+        h, w = self.size
+        c0, c1 = max(0, math.floor(u.min())), min(w, math.ceil(u.max()) + 1)
+        r0, r1 = max(0, math.floor(v.min())), min(h, math.ceil(v.max()) + 1)
+        if c0 >= c1 or r0 >= r1:
+            return None
+        return r0, r1, c0, c1
+
+    def _directions(
+        self, rot: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+        """World directions of the pixel rays (camera-frame z = 1, so t is depth)."""
+        r = rot.astype(np.float32)
+        rx, ry = self.ray_x[None, :], self.ray_y[:, None]
+        return (
+            r[0, 0] * rx + r[0, 1] * ry + r[0, 2],
+            r[1, 0] * rx + r[1, 1] * ry + r[1, 2],
+            r[2, 0] * rx + r[2, 1] * ry + r[2, 2],
+        )
+
+    def _cast_face(
+        self,
+        i: int,
+        face: Face,
+        *,
+        origin: NDArray[np.float64],
+        rot: NDArray[np.float64],
+        dirs: tuple[NDArray[np.float32], ...],
+        hits: _Hits,
+    ) -> None:
+        o = face.vertices[0]
+        rel = origin - o
+        if float(face.normal @ rel) <= 0.0:
+            return  # seen from behind
+        win = self._window(face.vertices, origin, rot, polygon=True)
+        if win is None:
+            return
+        r0, r1, c0, c1 = win
+        dx, dy, dz = (d[r0:r1, c0:c1] for d in dirs)
+        n, a, b = face.normal, face.axis_u, face.axis_v
+        # rays parallel to the plane give inf or nan, which every comparison below rejects
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.float32(-(n @ rel)) / (n[0] * dx + n[1] * dy + n[2] * dz)
+            u = np.float32(a @ rel) + t * (a[0] * dx + a[1] * dy + a[2] * dz)
+            v = np.float32(b @ rel) + t * (b[0] * dx + b[1] * dy + b[2] * dz)
+            depth_w = hits.depth[r0:r1, c0:c1]
+            mask = (t > self.sim.render.near_m) & (t < depth_w)
+            for ha, hb, hc in face.half_planes:
+                mask &= np.float32(ha) * u + np.float32(hb) * v <= np.float32(hc)
+            if face.holes and mask.any():
+                x = np.float32(origin[0]) + t * dx
+                z = np.float32(origin[2]) + t * dz
+                for hole in face.holes:
+                    mask &= ~hole.contains(x, z)
+        depth_w[mask] = t[mask]
+        hits.hit[r0:r1, c0:c1][mask] = i
+
+    def _cast_cylinders(
+        self,
+        origin: NDArray[np.float64],
+        rot: NDArray[np.float64],
+        dirs: tuple[NDArray[np.float32], ...],
+        hits: _Hits,
+    ) -> None:
+        base = len(self.scene.faces)
+        for j, cyl in enumerate(self.scene.cylinders):
+            ox, oz = origin[0] - cyl.centre_xz[0], origin[2] - cyl.centre_xz[1]
+            c = ox * ox + oz * oz - cyl.radius_m**2
+            if c <= 0:
+                continue  # the camera is inside the pole
+            r = cyl.radius_m
+            box = np.array(
+                [
+                    (cyl.centre_xz[0] + sx * r, y, cyl.centre_xz[1] + sz * r)
+                    for sx in (-1, 1)
+                    for sz in (-1, 1)
+                    for y in cyl.y_range
+                ]
+            )
+            win = self._window(box, origin, rot, polygon=False)
+            if win is None:
+                continue
+            r0, r1, c0, c1 = win
+            dx, dy, dz = (d[r0:r1, c0:c1] for d in dirs)
+            qa = dx * dx + dz * dz
+            qb = np.float32(2.0 * ox) * dx + np.float32(2.0 * oz) * dz
+            disc = qb * qb - np.float32(4.0 * c) * qa
+            ok = disc > 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (-qb - np.sqrt(np.where(ok, disc, 0.0))) / (2.0 * qa)
+            y = np.float32(origin[1]) + t * dy
+            depth_w = hits.depth[r0:r1, c0:c1]
+            ok &= (t > self.sim.render.near_m) & (t < depth_w)
+            ok &= (y >= cyl.y_range[0]) & (y <= cyl.y_range[1])
+            depth_w[ok] = t[ok]
+            hits.hit[r0:r1, c0:c1][ok] = base + j
+
+    def cast(
+        self, origin: NDArray[np.float64], rot: NDArray[np.float64]
+    ) -> tuple[_Hits, tuple[NDArray[np.float32], ...]]:
+        """Depth and hit id of every pixel of a camera at ``origin`` with rotation ``rot``."""
+        h, w = self.size
+        hits = _Hits(np.full((h, w), np.inf, np.float32), np.full((h, w), -1, np.int32))
+        dirs = self._directions(rot)
+        for i, face in enumerate(self.scene.faces):
+            self._cast_face(i, face, origin=origin, rot=rot, dirs=dirs, hits=hits)
+        self._cast_cylinders(origin, rot, dirs, hits)
+        return hits, dirs
+
+    # -- shading --------------------------------------------------------------------------
+
+    def _shade_factor(
+        self,
+        px: NDArray[np.float32],
+        py: NDArray[np.float32],
+        pz: NDArray[np.float32],
+        seed: int,
+    ) -> NDArray[np.float32]:
+        """Fraction of sunlight reaching each point past the out-of-view casters, (N,)."""
+        lit = np.ones(px.shape, np.float32)
+        sx, sy, sz = (float(c) for c in self.sun)
+        for shade in self.scenario.shadows:
+            if isinstance(shade, CanopyShade):
+                s = (shade.height_m - py) / np.float32(sy)
+                qx, qz = px + s * np.float32(sx), pz + s * np.float32(sz)
+                dist = np.hypot(qx - shade.at[0], qz - shade.at[1])
+                rim = _CROWN_RIM_FRACTION * shade.radius_m
+                crown = np.clip((shade.radius_m - dist) / rim, 0.0, 1.0) * (s > 0)
+                sel = np.flatnonzero(crown > 0)
+                if sel.size == 0:
+                    continue
+                blur = np.maximum(s[sel] * np.float32(self.tan_penumbra), 1e-3)
+                level = np.log2(blur / np.float32(_LEAF_TEXEL_M)).astype(np.float32)
+                leaves = sample_trilinear(
+                    leaves_pyramid(seed), qx[sel], qz[sel], level, _LEAF_TEXEL_M
+                )
+                lit[sel] *= 1.0 - np.float32(shade.density) * crown[sel] * leaves
+            elif isinstance(shade, BuildingShade):
+                (ax, az), (bx, bz) = shade.start, shade.to
+                length = math.hypot(bx - ax, bz - az)
+                ux, uz = (bx - ax) / length, (bz - az) / length
+                mx, mz = -uz, ux
+                denom = mx * sx + mz * sz
+                if abs(denom) < 1e-9:
+                    continue
+                s = (np.float32(mx) * (ax - px) + np.float32(mz) * (az - pz)) / np.float32(denom)
+                qx, qy, qz = px + s * sx, py + s * sy, pz + s * sz
+                along = (qx - ax) * ux + (qz - az) * uz
+                width = np.maximum(s * np.float32(self.tan_penumbra), 0.01)
+                cover = np.clip(0.5 + (shade.height_m - qy) / width, 0.0, 1.0)
+                inside = np.clip(0.5 + np.minimum(along, length - along) / width, 0.0, 1.0)
+                lit *= 1.0 - cover * inside * (s > 0)
+        return lit
+
+    def _object_shadows(
+        self,
+        idx: NDArray[np.intp],
+        *,
+        px: NDArray[np.float32],
+        py: NDArray[np.float32],
+        pz: NDArray[np.float32],
+        origin: NDArray[np.float64],
+        rot: NDArray[np.float64],
+        lit: NDArray[np.float32],
+    ) -> None:
+        """Darken points whose ray to the sun passes through one of the scene's blocks."""
+        sun = self.sun
+        w = self.size[1]
+        rows, cols = idx // w, idx % w
+        for corners in self.scene.shadow_casters:
+            drop = (corners[:, 1] - self.lowest_y) / sun[1]
+            volume = np.vstack([corners, corners - drop[:, None] * sun[None, :]])
+            win = self._window(volume, origin, rot, polygon=False)
+            if win is None:
+                continue
+            r0, r1, c0, c1 = win
+            sel = np.flatnonzero((rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1))
+            if sel.size == 0:
+                continue
+            x, y, z = px[sel], py[sel], pz[sel]
+            s_lo = np.full(sel.shape, _SHADOW_EPS_M, np.float32)
+            s_hi = np.full(sel.shape, np.inf, np.float32)
+            centre = corners.mean(axis=0)
+            for quad in (
+                (4, 5, 6, 7),
+                (0, 1, 2, 3),
+                (0, 1, 5, 4),
+                (1, 2, 6, 5),
+                (2, 3, 7, 6),
+                (3, 0, 4, 7),
+            ):
+                p0, p1, p2 = corners[quad[0]], corners[quad[1]], corners[quad[3]]
+                n = np.cross(p1 - p0, p2 - p0)
+                n /= np.linalg.norm(n)
+                if n @ (p0 - centre) < 0:
+                    n = -n
+                d = float(n @ p0)
+                denom = float(n @ sun)
+                num = np.float32(d) - (
+                    np.float32(n[0]) * x + np.float32(n[1]) * y + np.float32(n[2]) * z
+                )
+                if abs(denom) < 1e-12:
+                    s_hi = np.where(num < 0, -np.inf, s_hi).astype(np.float32)
+                elif denom > 0:
+                    s_hi = np.minimum(s_hi, num / np.float32(denom))
+                else:
+                    s_lo = np.maximum(s_lo, num / np.float32(denom))
+            blocked = s_hi > s_lo
+            lit[sel[blocked]] = 0.0
+
+    def shade(
+        self,
+        hits: _Hits,
+        dirs: tuple[NDArray[np.float32], ...],
+        origin: NDArray[np.float64],
+        rot: NDArray[np.float64],
+        seed: int,
+    ) -> NDArray[np.float32]:
+        """Radiance (grey levels, before vignetting and noise) of every pixel, (H, W) float32."""
+        sim = self.sim
+        h, w = self.size
+        image = np.empty((h, w), np.float32)
+        dx, dy, dz = (d.reshape(-1) for d in dirs)
+        flat_hit = hits.hit.reshape(-1)
+        idx = np.flatnonzero(flat_hit >= 0)
+        sky = np.flatnonzero(flat_hit < 0)
+        # the sky: brighter toward the horizon
+        elev = np.clip(dy[sky] / (self.ray_len.reshape(-1)[sky]), 0.0, 1.0)
+        light = sim.light
+        image.reshape(-1)[sky] = light.sky_horizon + (light.sky_zenith - light.sky_horizon) * (
+            np.sqrt(elev)
+        )
+        if idx.size == 0:
+            return image
+        fid = flat_hit[idx]
+        t = hits.depth.reshape(-1)[idx]
+        ddx, ddy, ddz = dx[idx], dy[idx], dz[idx]
+        px = np.float32(origin[0]) + t * ddx
+        py = np.float32(origin[1]) + t * ddy
+        pz = np.float32(origin[2]) + t * ddz
+        normal = self.normal[fid]
+        tex_u = px * self.axis_u[fid, 0] + py * self.axis_u[fid, 1] + pz * self.axis_u[fid, 2]
+        tex_v = px * self.axis_v[fid, 0] + py * self.axis_v[fid, 1] + pz * self.axis_v[fid, 2]
+        n_faces = len(self.scene.faces)
+        on_cyl = np.flatnonzero(fid >= n_faces)
+        for j, cyl in enumerate(self.scene.cylinders):
+            sel = on_cyl[fid[on_cyl] == n_faces + j]
+            if sel.size == 0:
+                continue
+            rx = (px[sel] - cyl.centre_xz[0]) / cyl.radius_m
+            rz = (pz[sel] - cyl.centre_xz[1]) / cyl.radius_m
+            normal[sel] = np.stack([rx, np.zeros_like(rx), rz], axis=1)
+            tex_u[sel] = np.arctan2(rx, rz) * np.float32(cyl.radius_m)
+            tex_v[sel] = py[sel]
+        cos_view = np.abs(normal[:, 0] * ddx + normal[:, 1] * ddy + normal[:, 2] * ddz)
+        ray_len = self.ray_len.reshape(-1)[idx]
+        cos_view = np.maximum(cos_view / ray_len, _MIN_COS_INCIDENCE)
+        footprint = t * ray_len / np.float32(self.f) / np.sqrt(cos_view)
+        texel = sim.render.texel_m
+        level = np.log2(np.maximum(footprint / np.float32(texel), 1e-6)).astype(np.float32)
+        atlas = texture_atlas(seed, sim.render.texture_px, texel)
+        albedo = atlas.sample(self.material[fid], tex_u, tex_v, level)
+        macro_scale = np.float32(1.0 / sim.render.macro_texel_m)
+        albedo *= sample_bilinear(macro_tile(seed), tex_u * macro_scale, tex_v * macro_scale)
+        sun = self.sun.astype(np.float32)
+        diffuse = np.maximum(normal @ sun, 0.0)
+        lit = np.ones(idx.shape, np.float32)
+        if sim.noise.shadows:
+            lit = self._shade_factor(px, py, pz, seed)
+            self._object_shadows(idx, px=px, py=py, pz=pz, origin=origin, rot=rot, lit=lit)
+        radiance = np.float32(self.ambient) + np.float32(1.0 - self.ambient) * diffuse * lit
+        image.reshape(-1)[idx] = np.float32(light.exposure) * albedo * radiance
+        return image
+
+    # -- the frame ------------------------------------------------------------------------
+
+    def render(self, t_s: float, seed: int) -> RenderedFrame:
+        """Render walk time ``t_s``; the same seed gives the same frame."""
+        sim = self.sim
+        pose = camera_pose(self.scenario, t_s, sim)
+        rot, origin = pose[:3, :3], pose[:3, 3]
+        origin_right = origin + sim.rig.baseline_m * rot[:, 0]
+        hits_l, dirs = self.cast(origin, rot)
+        hits_r, _ = self.cast(origin_right, rot)
+        img_l = self.shade(hits_l, dirs, origin, rot, seed)
+        img_r = self.shade(hits_r, dirs, origin_right, rot, seed)
+        rng = np.random.default_rng([seed, round(t_s * 1e6), 11])
+        noise = sim.noise
+        if sim.light.target_grey > 0:
+            # one auto-exposure for both cameras, as a synchronised stereo head does
+            gain = np.float32(sim.light.target_grey / max(float(img_l.mean()), 1.0))
+            img_l *= gain
+            img_r *= gain
+        img_l *= self.vignette
+        img_r *= self.vignette
+        img_r = img_r * np.float32(noise.gain_right) + np.float32(noise.offset_right)
+        if noise.sensor_sigma > 0:
+            sigma = np.float32(noise.sensor_sigma)
+            img_l += sigma * rng.standard_normal(self.size, dtype=np.float32)
+            img_r += sigma * rng.standard_normal(self.size, dtype=np.float32)
+        left = np.clip(np.rint(img_l), 0, 255).astype(np.uint8)
+        right = np.clip(np.rint(img_r), 0, 255).astype(np.uint8)
+        hit = hits_l.hit
+        valid = hit >= 0
+        depth = np.where(valid, hits_l.depth, np.float32(np.nan)).astype(np.float32)
+        labels = np.where(valid, self.label[np.maximum(hit, 0)], LABEL_NONE).astype(np.uint8)
+        planes = np.where(valid, self.plane[np.maximum(hit, 0)], -1).astype(np.int32)
+        up_true = up_in_camera(pose)
+        up_imu = _tilted(up_true, math.radians(noise.imu_sigma_deg), rng)
+        return RenderedFrame(
+            left=left,
+            right=right,
+            depth=depth,
+            labels=labels,
+            planes=planes,
+            world_from_camera=pose,
+            up_true=up_true,
+            up_imu=up_imu,
+            t_s=float(t_s),
+        )
+
+
+def _tilted(
+    up: NDArray[np.float64], sigma_rad: float, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """``up`` tilted by Gaussian angles of ``sigma_rad`` about two axes perpendicular to it."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    e1 = np.cross(up, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    a, b = rng.normal(0.0, sigma_rad, 2) if sigma_rad > 0 else (0.0, 0.0)
+    tilted = up + math.tan(a) * e1 + math.tan(b) * e2
+    return np.asarray(tilted / np.linalg.norm(tilted), dtype=np.float64)
+
+
+@lru_cache(maxsize=8)
+def renderer_for(scenario: Scenario, sim: SimConfig) -> Renderer:
+    """A cached renderer (scenarios and configs are frozen, so they key the cache)."""
+    return Renderer(scenario, sim)
+
+
+def render_frame(scenario: Scenario, t_s: float, sim: SimConfig, seed: int) -> RenderedFrame:
+    """Render the stereo pair and ground truth of ``scenario`` at walk time ``t_s``.
+
+    Parameters
+    ----------
+    scenario : the street and the walk
+    t_s : walk time, seconds
+    sim : rig, noise, lighting and sampling settings
+    seed : seeds the textures, the sensor noise and the IMU noise (same seed, same frame)
+    """
+    return renderer_for(scenario, sim).render(t_s, seed)
