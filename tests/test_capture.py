@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -582,22 +583,63 @@ def test_imu_backends() -> None:
 
 def test_recorded_simulated_walk_replays_bit_identically(tmp_path: Path) -> None:
     sim = pytest.importorskip("wearaid.sim.camera", reason="the simulator is not written yet")
-    config = config_from_mapping({"camera": {"backend": "sim", "calibration": ""}})
-    with sim.open_sim_camera(config, realtime=False, duration_s=1.0) as camera:
-        live = read_all(camera)
-    assert live, "the simulated walk delivered no frames"
+    config = config_from_mapping(
+        {"camera": {"backend": "sim", "calibration": ""}, "imu": {"backend": "sim"}}
+    )
+
+    def sim_walk() -> Any:
+        return sim.open_sim_camera(config, scenario="curb_down", realtime=False, duration_s=0.6)
+
+    # The live run: what the pipeline would see, frames plus the IMU's up after each.
+    live: list[StereoFrame] = []
+    with sim_walk() as camera, open_imu(config, camera=camera) as imu:
+        while True:
+            try:
+                frame = camera.read()
+            except EndOfStream:
+                break
+            sample = imu.read()
+            live.append(dataclasses.replace(frame, up=None if sample is None else sample.up))
+    assert len(live) >= 9 and all(f.truth is not None and f.up is not None for f in live)
     root = tmp_path / "sim_walk"
     with (
-        sim.open_sim_camera(config, realtime=False, duration_s=1.0) as camera,
+        sim_walk() as camera,
+        open_imu(config, camera=camera) as imu,
         RecordingWriter(
             root, calibration=camera.calibration, source={"backend": "sim"}, fps=15.0
         ) as writer,
     ):
-        record_walk(camera, writer)
+        summary = record_walk(camera, writer, imu=imu)
+    assert summary.frames == len(live) and summary.with_up == len(live)
     with open_replay_camera(replay_config(root)) as replay:
-        replayed = read_all(replay)
-        assert replay.calibration.baseline_m == pytest.approx(0.12)
+        replay_imu = open_replay_imu(config, camera=replay)
+        replayed = []
+        for _ in range(len(live)):
+            replayed.append(replay.read())
+            sample = replay_imu.read()
+            assert sample is not None and np.array_equal(sample.up, replayed[-1].up)
+        with pytest.raises(EndOfStream):
+            replay.read()
+        calib = replay.calibration
+    assert calib.rectified and calib.baseline_m == pytest.approx(config.sim.rig.baseline_m)
     assert_identical_streams(replayed, live)
+
+
+def test_record_command_on_the_simulator(tmp_path: Path) -> None:
+    pytest.importorskip("wearaid.sim.camera", reason="the simulator is not written yet")
+    sim_yaml = Path(__file__).resolve().parent.parent / "config" / "sim.yaml"
+    out = tmp_path / "rec"
+    argv = ["record", "--out", str(out), "--config", str(sim_yaml), "--scenario", "curb_down"]
+    status = main([*argv, "--duration", "0.4", "--fast"])
+    assert status == 0
+    header = yaml.safe_load((out / "recording.yaml").read_text())
+    assert header["source"] == {"backend": "sim", "imu": "sim", "scenario": "curb_down"}
+    assert header["fps"] == 15.0 and header["frames"] == 6  # walk times 0 .. 0.333 s
+    with open_replay_camera(replay_config(out)) as camera:
+        frames = read_all(camera)
+    assert len(frames) == 6
+    assert all(f.truth is not None and f.up is not None for f in frames)
+    assert [f.source_t_s for f in frames] == [i / 15.0 for i in range(6)]
 
 
 def test_truth_of_the_wrong_dtype_is_refused_when_recorded(tmp_path: Path) -> None:

@@ -308,7 +308,8 @@ def _record(args: argparse.Namespace) -> int:
             options["realtime"] = False
     camera = open_camera(config, **options)
     try:
-        imu_options = {"camera": camera} if config.imu.backend == "replay" else {}
+        # The sim and replay IMUs ride on their camera (its latest frame's up vector).
+        imu_options = {"camera": camera} if config.imu.backend in ("sim", "replay") else {}
         imu = open_imu(config, **imu_options)
         try:
             try:
