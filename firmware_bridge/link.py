@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import queue
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -47,6 +48,16 @@ from firmware_bridge.protocol import (
 _READ_POLL_S = 0.01
 #: A write that cannot drain for this long means the device is gone.
 _WRITE_TIMEOUT_S = 1.0
+
+
+def _close_port(port: serial.Serial) -> None:
+    with contextlib.suppress(OSError, serial.SerialException):
+        port.close()
+    # pyserial's spy:// handler opens its ?file= log and never closes it (pyserial 3.5).
+    output = getattr(getattr(port, "formatter", None), "output", None)
+    if output is not None and output not in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError):
+            output.close()
 
 
 class LinkState(enum.StrEnum):
@@ -497,8 +508,7 @@ class BeltLink:
 
     def _drop_port(self, reason: str) -> None:
         if self._port is not None:
-            with contextlib.suppress(OSError, serial.SerialException):
-                self._port.close()
+            _close_port(self._port)
             self._port = None
         self._set_state(LinkState.LOST, reason)
         self._fail_pending(LinkError(f"{self.url}: the belt link is lost ({reason})"))
