@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -226,7 +227,9 @@ def test_calibrate_command_writes_plain_yaml(
 
 
 def test_calibrate_command_from_side_by_side_video(
-    views: list[tuple[str, NDArray[np.uint8], NDArray[np.uint8]]], tmp_path: Path
+    views: list[tuple[str, NDArray[np.uint8], NDArray[np.uint8]]],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     video = tmp_path / "boards.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"FFV1"), 5.0, (2 * WIDTH, HEIGHT))
@@ -235,25 +238,15 @@ def test_calibrate_command_from_side_by_side_video(
         writer.write(cv2.cvtColor(np.hstack([left, right]), cv2.COLOR_GRAY2BGR))
     writer.release()
     out = tmp_path / "calib.yaml"
-    status = main(
-        [
-            "calibrate",
-            "--sbs",
-            str(video),
-            "--every",
-            "1",
-            "--board",
-            "9x6",
-            "--square",
-            "0.03",
-            "--out",
-            str(out),
-            "--json",
-        ]
-    )
+    argv = ["calibrate", "--sbs", str(video), "--every", "1", "--board", "9x6"]
+    status = main([*argv, "--square", "0.03", "--out", str(out), "--json", "--fix-intrinsics"])
     assert status == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["intrinsics"] == "fixed" and report["used_views"] == 12
+    assert report["rms_px"] < 0.5 and len(report["per_view"]) == 12
     calib = StereoCalibration.load(out)
     assert abs(calib.K1[0, 0] - 410.0) / 410.0 < 0.01
+    assert abs(calib.baseline_m - 0.12) / 0.12 < 0.01
 
 
 def test_calibrate_command_too_few_views_exits_with_error(

@@ -12,13 +12,15 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from wearaid.capture.base import FrameTruth, StereoCamera, StereoFrame
 from wearaid.capture.imu import ReplayImu, open_no_imu, open_replay_imu
 from wearaid.capture.opencv import OpenCVStereoCamera, open_opencv_camera
 from wearaid.capture.record import record_walk
-from wearaid.capture.recording import RecordingWriter
+from wearaid.capture.recording import RecordingWriter, read_frames
 from wearaid.capture.registry import open_camera, open_imu
 from wearaid.capture.replay import RecordingCamera, frames_equal, open_replay_camera
 from wearaid.cli import main
@@ -711,3 +713,43 @@ def test_camera_contract(opener: Any, tmp_path: Path) -> None:
         assert frame.left.flags["C_CONTIGUOUS"] and frame.right.flags["C_CONTIGUOUS"]
     source_times = [f.source_t_s for f in frames]
     assert source_times == sorted(source_times)
+
+
+# --- the frame list keeps every float exactly ---------------------------------------------------
+
+_component = st.floats(-1e3, 1e3, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    times=st.lists(st.floats(0.0, 1e6, allow_nan=False), min_size=1, max_size=4),
+    ups=st.lists(
+        st.tuples(_component, _component, _component).filter(
+            lambda v: max(abs(c) for c in v) > 1e-3
+        ),
+        min_size=4,
+        max_size=4,
+    ),
+)
+def test_frames_csv_round_trips_floats_exactly(
+    times: list[float], ups: list[tuple[float, float, float]]
+) -> None:
+    import tempfile
+
+    image = np.zeros((2, 3), np.uint8)
+    frames = []
+    for i, t in enumerate(sorted(times)):
+        up = np.array(ups[i], dtype=np.float64)
+        up /= np.linalg.norm(up)
+        frames.append(StereoFrame(image, image, t, t, i, up))
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "rec"
+        with RecordingWriter(root, calibration=None, source={}, fps=0.0) as writer:
+            for frame in frames:
+                writer.write(frame)
+        rows = read_frames(root)
+    assert len(rows) == len(frames)
+    for row, frame in zip(rows, frames, strict=True):
+        assert row.source_t_s == frame.source_t_s
+        assert row.up is not None and frame.up is not None
+        assert row.up.tobytes() == frame.up.tobytes()
