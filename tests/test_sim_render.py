@@ -1,0 +1,200 @@
+"""The renderer against geometry: depth, labels, stereo consistency, every built-in scenario."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_VERTICAL
+from wearaid.sim.config import SimConfig, SimNoiseConfig
+from wearaid.sim.render import RenderedFrame, render_frame, rig_calibration
+from wearaid.sim.scenario import Scenario, builtin_scenario_names, load_scenario, parse_scenario
+
+STILL_HEAD = {"bob_m": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0, "yaw_deg": 0.0}
+
+
+def _scenario(objects: list[dict[str, Any]], **walk: Any) -> Scenario:
+    mapping = {
+        "name": "test_scene",
+        "description": "a test",
+        "walk": {"speed_mps": 1.0, "duration_s": 4.0, "head": dict(STILL_HEAD), **walk},
+        "ground": {"height_m": 0.0, "texture": "grass"},
+        "objects": objects,
+    }
+    return parse_scenario(mapping, "test")
+
+
+def _rays_world(frame: RenderedFrame, sim: SimConfig) -> NDArray[np.float64]:
+    """(H, W, 3) world direction of each pixel's ray with camera-frame z = 1."""
+    K = rig_calibration(sim).K1
+    h, w = frame.depth.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)
+    rays: NDArray[np.float64] = cam @ frame.world_from_camera[:3, :3].T
+    return rays
+
+
+def _world_points(frame: RenderedFrame, sim: SimConfig) -> NDArray[np.float64]:
+    origin = frame.world_from_camera[:3, 3]
+    points: NDArray[np.float64] = origin + frame.depth[..., None].astype(np.float64) * _rays_world(
+        frame, sim
+    )
+    return points
+
+
+def test_depth_is_the_analytic_ray_plane_distance_on_ground_and_wall() -> None:
+    sim = SimConfig()
+    wall_z = 4.0
+    scenario = _scenario(
+        [{"type": "wall", "from": [-5.0, wall_z], "to": [5.0, wall_z], "height_m": 3.0}]
+    )
+    frame = render_frame(scenario, 0.7, sim, seed=3)
+    rays = _rays_world(frame, sim)
+    origin = frame.world_from_camera[:3, 3]
+    with np.errstate(divide="ignore"):
+        t_ground = (0.0 - origin[1]) / rays[..., 1]
+        t_wall = (wall_z - origin[2]) / rays[..., 2]
+    expected = np.where(
+        (t_ground > 0) & (t_ground < np.where(t_wall > 0, t_wall, np.inf)), t_ground, t_wall
+    )
+    ground = frame.labels == LABEL_HORIZONTAL
+    wall = frame.labels == LABEL_VERTICAL
+    assert ground.mean() > 0.2 and wall.mean() > 0.2
+    rel = np.abs(frame.depth - expected) / expected
+    # pixels whose ray grazes the wall's foot can go either way; drop that one-pixel seam
+    seam = cv2.dilate((ground & ~np.roll(ground, 1, axis=0)).astype(np.uint8), np.ones((3, 3)))
+    interior = seam == 0
+    assert np.max(rel[ground & interior]) < 1e-4
+    assert np.max(rel[wall & interior]) < 1e-4
+    # the depth is along the optical axis, not along the ray: corner pixels are not farther
+    assert frame.depth[-1, 0] == pytest.approx(frame.depth[-1, -1], rel=1e-3)
+
+
+def test_labels_match_the_primitives() -> None:
+    sim = SimConfig()
+    riser_m, tread_m, z_start = 0.17, 0.30, 3.0
+    scenario = _scenario(
+        [
+            {
+                "type": "stairs",
+                "x": [-1.2, 0.0],
+                "z_start": z_start,
+                "steps": 3,
+                "riser_m": riser_m,
+                "tread_m": tread_m,
+                "direction": "up",
+            },
+            {"type": "ramp", "x": [0.3, 1.6], "z": [2.5, 5.5], "rise_m": 0.25},
+            {"type": "pole", "at": [-0.3, 2.4], "radius_m": 0.08, "height_m": 2.5},
+        ]
+    )
+    frame = render_frame(scenario, 0.0, sim, seed=1)
+    p = _world_points(frame, sim)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    tol = 1e-3
+    on_ground = (np.abs(y) < tol) & ((x > 1.7) | (z < 2.4)) & (np.hypot(x + 0.3, z - 2.4) > 0.1)
+    on_riser = np.zeros_like(on_ground)
+    for k in range(3):
+        on_riser |= (
+            (np.abs(z - (z_start + k * tread_m)) < tol)
+            & (x > -1.19) & (x < -0.01)
+            & (y > k * riser_m + tol) & (y < (k + 1) * riser_m - tol)
+        )  # fmt: skip
+    on_ramp = (
+        (np.abs(y - 0.25 * (z - 2.5) / 3.0) < tol) & (x > 0.31) & (x < 1.59) & (z > 2.5) & (z < 5.5)
+    )
+    on_pole = (np.abs(np.hypot(x + 0.3, z - 2.4) - 0.08) < tol) & (y > 0.01)
+    for mask, label, least in (
+        (on_ground, LABEL_HORIZONTAL, 5000),
+        (on_riser, LABEL_VERTICAL, 100),
+        (on_ramp, LABEL_HORIZONTAL, 1000),
+        (on_pole, LABEL_VERTICAL, 100),
+    ):
+        assert mask.sum() >= least
+        assert np.all(frame.labels[mask] == label)
+    # the ramp is one plane, each riser another: plane ids separate them
+    assert len(np.unique(frame.planes[on_ramp])) == 1
+    assert len(np.unique(frame.planes[on_riser])) == 3
+    assert np.all(frame.planes[on_pole] == -1)
+
+
+def _match_disparity(frame: RenderedFrame, row: int, col: int, guess: float) -> float:
+    """Sub-pixel disparity of a left patch found in the right image near ``guess``."""
+    half_h, half_w, search = 3, 16, 6
+    patch = frame.left[row - half_h : row + half_h + 1, col - half_w : col + half_w + 1]
+    lo = round(col - guess) - search - half_w
+    strip = frame.right[row - half_h : row + half_h + 1, lo : lo + 2 * (search + half_w) + 1]
+    score = cv2.matchTemplate(
+        strip.astype(np.float32), patch.astype(np.float32), cv2.TM_CCOEFF_NORMED
+    )[0]
+    best = int(np.argmax(score))
+    if 0 < best < len(score) - 1:
+        a, b, c = score[best - 1], score[best], score[best + 1]
+        best_f = best + 0.5 * (a - c) / (a - 2 * b + c)
+    else:
+        best_f = float(best)
+    right_col = lo + half_w + best_f
+    return float(col - right_col)
+
+
+def test_stereo_pair_is_consistent_with_the_truth_depth() -> None:
+    sim = dataclasses.replace(SimConfig(), noise=SimNoiseConfig(sensor_sigma=0.0, vignetting=0.0))
+    frame = render_frame(_scenario([]), 1.0, sim, seed=5)
+    calibration = rig_calibration(sim)
+    fb = calibration.K1[0, 0] * calibration.baseline_m
+    errors = []
+    for row in (150, 180, 210):
+        for col in (90, 160, 230):
+            truth = fb / float(frame.depth[row, col])
+            errors.append(_match_disparity(frame, row, col, truth) - truth)
+    assert max(abs(e) for e in errors) < 0.5, errors
+
+
+def test_right_camera_is_darker_and_noise_is_seeded() -> None:
+    sim = SimConfig()
+    scenario = _scenario([])
+    a = render_frame(scenario, 0.5, sim, seed=9)
+    b = render_frame(scenario, 0.5, sim, seed=9)
+    c = render_frame(scenario, 0.5, sim, seed=10)
+    assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+    assert np.array_equal(a.up_imu, b.up_imu)
+    assert not np.array_equal(a.left, c.left)
+    gain, offset = sim.noise.gain_right, sim.noise.offset_right
+    assert float(a.right.mean()) == pytest.approx(gain * float(a.left.mean()) + offset, abs=3.0)
+    # the IMU is tilted from the truth by about imu_sigma_deg, never wildly
+    tilt = math.degrees(math.acos(float(np.clip(a.up_imu @ a.up_true, -1, 1))))
+    assert 0.0 < tilt < 6 * sim.noise.imu_sigma_deg
+    assert np.linalg.norm(a.up_imu) == pytest.approx(1.0)
+
+
+def test_up_is_gravity_in_the_camera_frame() -> None:
+    sim = SimConfig()
+    frame = render_frame(_scenario([]), 0.0, sim, seed=0)
+    pitch = math.radians(sim.pitch_deg)
+    # y points down and z forward-down: a camera pitched down by p sees up as (0, -cos p, -sin p)
+    assert frame.up_true == pytest.approx([0.0, -math.cos(pitch), -math.sin(pitch)], abs=1e-9)
+
+
+@pytest.mark.parametrize("name", builtin_scenario_names())
+def test_every_builtin_renders_sane_content(name: str) -> None:
+    sim = SimConfig()
+    scenario = load_scenario(name)
+    frame = render_frame(scenario, 1.0, sim, seed=0)
+    h, w = sim.rig.height_px, sim.rig.width_px
+    assert frame.left.shape == frame.right.shape == (h, w)
+    assert frame.left.dtype == np.uint8 and frame.depth.dtype == np.float32
+    valid = np.isfinite(frame.depth)
+    assert valid.mean() > 0.7
+    assert np.all(frame.depth[valid] > 0)
+    assert np.all((frame.labels == LABEL_NONE) == ~valid)
+    assert (frame.labels == LABEL_HORIZONTAL).mean() > 0.3
+    assert 30 < frame.left.mean() < 220 and frame.left.std() > 4
+    hazards = {h.type for h in scenario.expect}
+    if hazards & {"step_up", "step_down", "stairs_up", "stairs_down", "wall", "obstacle"}:
+        assert (frame.labels == LABEL_VERTICAL).sum() > 200
