@@ -37,7 +37,7 @@ class CueTarget:
 
     Attributes
     ----------
-    identity : ``track:<id>`` for a tracked hazard, ``<type>@<bin>`` for an untracked one
+    identity : ``<type>#<track id>`` for a tracked hazard, ``<type>@<bin>`` for an untracked one
     hazard : the hazard itself
     level : urgency level (0 least urgent)
     bin_deg : the bearing bin it is rendered at
@@ -111,7 +111,8 @@ class CuePlan:
 def identity_of(hazard: Hazard, bin_deg: float) -> str:
     """How the policy tells one hazard from another across frames."""
     if hazard.track_id != 0:
-        return f"track:{hazard.track_id}"
+        # With the type: a track that changes kind (step seen as stairs) is a new warning.
+        return f"{hazard.type.value}#{hazard.track_id}"
     return f"{hazard.type.value}@{bin_deg:+g}"
 
 
