@@ -17,7 +17,7 @@ camera:
     max_skew_s: 0.010
     max_dropped_pairs: 30
     buffer_frames: 1
-  replay: {path: "", right_path: "", realtime: true, fps: 0.0}
+  replay: {path: "", right_path: "", realtime: true, prefer_recorded_calibration: true, fps: 0.0}
   record: {png_compression: 1, progress_every_frames: 30}
   calibrate:
     min_views: 8

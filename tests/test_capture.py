@@ -753,3 +753,40 @@ def test_frames_csv_round_trips_floats_exactly(
         assert row.source_t_s == frame.source_t_s
         assert row.up is not None and frame.up is not None
         assert row.up.tobytes() == frame.up.tobytes()
+
+
+def test_a_recording_replays_with_its_own_calibration_unless_told(tmp_path: Path) -> None:
+    root = tmp_path / "walk"
+    record_scripted(root, n=2)
+    other = StereoCalibration.ideal(WIDTH, HEIGHT, 50.0, 0.2)
+    other.save(tmp_path / "other.yaml")
+    preferred = replay_config(root, calibration=str(tmp_path / "other.yaml"))
+    with open_replay_camera(preferred) as camera:
+        assert camera.calibration.baseline_m == 0.12  # the recorded one
+    overridden = config_from_mapping(
+        {
+            "camera": {
+                "backend": "replay",
+                "calibration": str(tmp_path / "other.yaml"),
+                "replay": {"path": str(root), "prefer_recorded_calibration": False},
+            }
+        }
+    )
+    with open_replay_camera(overridden) as camera:
+        assert camera.calibration.baseline_m == 0.2
+    # The wearable's default config names a calibration that does not exist here; a recording
+    # still replays with its own.
+    from wearaid.config import load_config
+
+    default = load_config()
+    config = dataclasses.replace(
+        default,
+        camera=dataclasses.replace(
+            default.camera,
+            backend="replay",
+            replay=dataclasses.replace(default.camera.replay, path=str(root), realtime=False),
+        ),
+    )
+    with open_camera(config) as camera:
+        assert camera.calibration.baseline_m == 0.12
+        assert len(read_all(camera)) == 2

@@ -105,6 +105,11 @@ class ReplayConfig:
     realtime: bool = param(
         True, help="deliver frames at the recorded speed (false: as fast as they are read)"
     )
+    prefer_recorded_calibration: bool = param(
+        True,
+        help="a recording that stores its calibration replays with it, ignoring "
+        "camera.calibration (false: camera.calibration overrides it)",
+    )
     fps: float = param(
         0.0,
         help="frame rate of a video or image sequence; 0 takes the file's own (recordings "
@@ -196,7 +201,7 @@ class CameraConfig:
     calibration: str = param(
         "",
         help="path of the stereo calibration YAML (opencv: required unless opened "
-        "uncalibrated; replay: overrides the recording's own)",
+        "uncalibrated; replay: for videos, and for recordings without their own)",
     )
     opencv: OpenCVCameraConfig = param(
         factory=OpenCVCameraConfig, help="the cv2.VideoCapture camera"

@@ -55,7 +55,7 @@ class RecordingCamera(StereoCamera):
     ----------
     root : the recording folder
     realtime : deliver at the recorded spacing of ``source_t_s`` (False: as fast as read)
-    calibration : overrides the recording's own (must be for the same image size)
+    calibration : used instead of the recording's own (must be for the same image size)
 
     Raises
     ------
@@ -189,7 +189,8 @@ def open_replay_camera(
     config : wearaid.config.Config
     path, right_path, realtime : override ``camera.replay.path``, ``right_path``, ``realtime``
     calibrated : a video or image-sequence replay needs ``camera.calibration`` (False: plays
-        uncalibrated); a recording carries its own
+        uncalibrated); a recording replays with its own unless
+        ``camera.replay.prefer_recorded_calibration`` is false
 
     Raises
     ------
@@ -210,8 +211,6 @@ def open_replay_camera(
             "sequence, got ''"
         )
     calibration: StereoCalibration | None = None
-    if config.camera.calibration:
-        calibration = StereoCalibration.load(Path(config.camera.calibration))
     root = Path(source)
     if root.is_dir():
         if right:
@@ -220,7 +219,13 @@ def open_replay_camera(
             )
         if not is_recording(root):
             raise DataError(f"{root}: not a recording (recording.yaml is missing)")
+        recorded = read_info(root).calibration
+        use_recorded = recorded is not None and settings.prefer_recorded_calibration
+        if config.camera.calibration and not use_recorded:
+            calibration = StereoCalibration.load(Path(config.camera.calibration))
         return RecordingCamera(root, realtime=pace, calibration=calibration)
+    if config.camera.calibration:
+        calibration = StereoCalibration.load(Path(config.camera.calibration))
     if calibrated and calibration is None:
         raise ConfigError(
             f"camera.calibration: replaying {source!r} (not a recording folder) needs a "
