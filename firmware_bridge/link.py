@@ -152,6 +152,7 @@ class LinkStats:
     nacks: int = 0
     connects: int = 0
     losses: int = 0
+    loss_reasons: list[str] = field(default_factory=list)
     state_changes: list[tuple[float, LinkState]] = field(default_factory=list)
 
 
@@ -386,6 +387,7 @@ class BeltLink:
                     self._serve_one()
                 except _LostError as exc:
                     self.stats.losses += 1
+                    self.stats.loss_reasons.append(str(exc))
                     self._drop_port(str(exc))
         finally:
             self._shutdown()

@@ -227,7 +227,7 @@ def test_disconnect_is_detected_as_lost() -> None:
     ):
         assert link.state is LinkState.CONNECTED
         assert link.wait_for_state(LinkState.LOST, 3.0)
-        reason = link.last_error
         with pytest.raises(LinkError, match="lost"):
             link.stop_all()
+        (reason,) = link.stats.loss_reasons
     assert any(word in reason for word in ("read failed", "write failed", "no answer")), reason

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -85,6 +86,8 @@ def _table(results: list[MotorCheck]) -> str:
 
 
 def _belt_test(args: argparse.Namespace) -> int:
+    if "://" not in args.port and not os.path.exists(args.port):
+        raise DeviceError(f"--port: {args.port!r} does not exist (is the belt plugged in?)")
     try:
         link = BeltLink.open(args.port, expected_motors=args.motors)
     except LinkError as exc:
