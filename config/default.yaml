@@ -40,6 +40,11 @@ sim:
   pitch_deg: 30.0
   seed: 0
   scenario: cluttered_street
+  realtime: true
+  # what makes rendered pairs as hard as real streets (wearaid/sim/config.py documents each key,
+  # and the light, render and walker sub-sections kept at their defaults here)
+  noise: {sensor_sigma: 3.0, gain_right: 0.93, offset_right: 6.0, shadows: true, vignetting: 0.25,
+    imu_sigma_deg: 1.0}
 
 depth:
   num_disparities: 64

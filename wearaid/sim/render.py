@@ -29,7 +29,6 @@ from wearaid.sim.textures import (
     leaves_pyramid,
     macro_tile,
     sample_bilinear,
-    sample_trilinear,
     texture_atlas,
 )
 from wearaid.sim.walker import camera_pose, scene_of, up_in_camera
@@ -304,11 +303,14 @@ class Renderer:
                 sel = np.flatnonzero(crown > 0)
                 if sel.size == 0:
                     continue
-                blur = np.maximum(s[sel] * np.float32(self.tan_penumbra), 1e-3)
-                level = np.log2(blur / np.float32(_LEAF_TEXEL_M)).astype(np.float32)
-                leaves = sample_trilinear(
-                    leaves_pyramid(seed), qx[sel], qz[sel], level, _LEAF_TEXEL_M
+                # the penumbra is nearly the same over the crown's shadow: one pyramid level
+                blur = float(np.mean(s[sel])) * self.tan_penumbra
+                pyramid = leaves_pyramid(seed)
+                level = int(
+                    np.clip(round(math.log2(max(blur, 1e-3) / _LEAF_TEXEL_M)), 0, len(pyramid) - 1)
                 )
+                scale = np.float32(1.0 / (_LEAF_TEXEL_M * 2.0**level))
+                leaves = sample_bilinear(pyramid[level], qx[sel] * scale, qz[sel] * scale)
                 lit[sel] *= 1.0 - np.float32(shade.density) * crown[sel] * leaves
             elif isinstance(shade, BuildingShade):
                 (ax, az), (bx, bz) = shade.start, shade.to
