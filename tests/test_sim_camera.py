@@ -124,6 +124,10 @@ def test_expected_hazards_get_nearer_as_the_walker_approaches() -> None:
     view = expected_hazards_at(scenario, 1.0, sim)[0]
     assert view.type == "step_up" and view.height_m == 0.15
     assert -30.0 < view.bearing_deg < 30.0
+    assert view.in_view
+    # walked past it: the curb is behind, out of view
+    behind = expected_hazards_at(scenario, 8.0, sim)[0]
+    assert not behind.in_view and abs(behind.bearing_deg) > 90.0
 
 
 def test_bearing_follows_head_yaw_and_halted_walker_keeps_distance() -> None:

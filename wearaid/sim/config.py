@@ -45,6 +45,13 @@ class SimNoiseConfig:
     imu_sigma_deg: float = param(
         1.0, help="noise of the IMU's gravity direction", unit="deg", min=0.0, max=20.0
     )
+    blur_sigma_px: float = param(
+        0.6,
+        help="optical blur (Gaussian PSF) of both cameras; also softens aliased silhouettes",
+        unit="px",
+        min=0.0,
+        max=5.0,
+    )
 
 
 @dataclass(frozen=True)

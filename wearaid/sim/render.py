@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -468,6 +469,9 @@ class Renderer:
             gain = np.float32(sim.light.target_grey / max(float(img_l.mean()), 1.0))
             img_l *= gain
             img_r *= gain
+        if noise.blur_sigma_px > 0:
+            img_l = np.asarray(cv2.GaussianBlur(img_l, (0, 0), noise.blur_sigma_px), np.float32)
+            img_r = np.asarray(cv2.GaussianBlur(img_r, (0, 0), noise.blur_sigma_px), np.float32)
         img_l *= self.vignette
         img_r *= self.vignette
         img_r = img_r * np.float32(noise.gain_right) + np.float32(noise.offset_right)

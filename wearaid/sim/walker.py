@@ -27,6 +27,8 @@ _PATH_DT_S = 0.01
 _HEIGHT_SAMPLES = 7
 #: The gait fades out over this time when the walker halts.
 _GAIT_FADE_S = 0.5
+#: A hazard's height is looked up this far on the walker's side of its edge.
+_EDGE_SIDE_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,8 @@ class ExpectedHazardView:
     bearing_deg : 0 ahead (the optical axis' horizontal projection), positive right, (-180, 180]
     x_m, z_m : body-frame coordinates of that nearest point
     height_m, steps, riser_m, tread_m : as in the scenario's ``expect``
+    in_view : the nearest point lies in front of the left camera and inside its image (on the
+        walkable surface, or at ``height_m`` for a head obstacle; occlusion is not considered)
     """
 
     type: str
@@ -51,6 +55,7 @@ class ExpectedHazardView:
     steps: int | None
     riser_m: float | None
     tread_m: float | None
+    in_view: bool = False
 
 
 @lru_cache(maxsize=32)
@@ -189,6 +194,10 @@ def expected_hazards_at(scenario: Scenario, t_s: float, sim: SimConfig) -> list[
     the horizontal projection of the optical axis, so head yaw changes bearings.
     """
     pose = camera_pose(scenario, t_s, sim)
+    scene = scene_of(scenario, sim)
+    camera_from_world = np.linalg.inv(pose)
+    rig = sim.rig
+    focal = (rig.width_px / 2.0) / math.tan(math.radians(rig.hfov_deg) / 2.0)
     cx, cz = float(pose[0, 3]), float(pose[2, 3])
     fx, fz = float(pose[0, 2]), float(pose[2, 2])
     norm = math.hypot(fx, fz)
@@ -202,6 +211,20 @@ def expected_hazards_at(scenario: Scenario, t_s: float, sim: SimConfig) -> list[
         bearing = math.degrees(math.atan2(bx, bz))
         if bearing <= -180.0:
             bearing += 360.0
+        if hazard.type == "head_obstacle" and hazard.height_m is not None:
+            qy = hazard.height_m
+        else:
+            # the surface just on the walker's side of the edge
+            reach = max(math.hypot(dx, dz), 1e-9)
+            qy = scene.surface_height(
+                qx - _EDGE_SIDE_M * dx / reach, qz - _EDGE_SIDE_M * dz / reach
+            )
+        p = camera_from_world @ np.array([qx, qy, qz, 1.0])
+        in_view = False
+        if p[2] > sim.render.near_m:
+            u = focal * p[0] / p[2] + (rig.width_px - 1) / 2.0
+            v = focal * p[1] / p[2] + (rig.height_px - 1) / 2.0
+            in_view = bool(0 <= u <= rig.width_px - 1 and 0 <= v <= rig.height_px - 1)
         views.append(
             ExpectedHazardView(
                 type=hazard.type,
@@ -213,6 +236,7 @@ def expected_hazards_at(scenario: Scenario, t_s: float, sim: SimConfig) -> list[
                 steps=hazard.steps,
                 riser_m=hazard.riser_m,
                 tread_m=hazard.tread_m,
+                in_view=in_view,
             )
         )
     return views
