@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from wearaid.audio.base import Voice
 from wearaid.audio.null_sink import NullSink
 from wearaid.audio.wav_sink import WavSink, read_wav
 from wearaid.cues.bank import build_bank
@@ -20,7 +21,7 @@ from wearaid.cues.config import CuesConfig
 from wearaid.cues.earcon import nearest_bin_deg
 from wearaid.cues.player import CuePlayer
 from wearaid.cues.policy import PolicyState, identity_of, plan_cues
-from wearaid.errors import ConfigError
+from wearaid.errors import ConfigError, DeviceError
 from wearaid.hazards.types import HAZARD_PRIORITY, Hazard, HazardType
 
 RATE_HZ = 22050
@@ -282,3 +283,31 @@ def test_phrase_follows_the_first_burst_once(tmp_path: Path) -> None:
         assert reasons[:2] == ["cue", "phrase"]
         assert reasons.count("phrase") == 1
         assert reasons.count("cue") >= 2
+
+
+class UnpluggedAfter(NullSink):
+    """A sink whose device goes away after ``n`` plays (as a USB sound card pulled out)."""
+
+    def __init__(self, sample_rate_hz: int, n: int) -> None:
+        super().__init__(sample_rate_hz)
+        self.left = n
+
+    def _start(self, voice: Voice, samples: np.ndarray) -> None:
+        if self.left == 0:
+            raise DeviceError("audio: test device unplugged")
+        self.left -= 1
+
+
+def test_device_error_leaves_the_player_usable(config: CuesConfig) -> None:
+    h1 = hazard(HazardType.DROP_OFF, 2.0, 0.0, 1)
+    h2 = hazard(HazardType.OBSTACLE, 1.0, 30.0, 2)
+    with UnpluggedAfter(RATE_HZ, 1) as broken, NullSink(RATE_HZ) as spare:
+        player = CuePlayer(config, broken, profiles=["drop_off", "obstacle"])
+        with pytest.raises(DeviceError, match="unplugged"):
+            player.update([h1, h2], 0.0)
+        # The cue that failed to start is not counted as sounding.
+        assert [s.identity for s in player.state.sounding] == ["drop_off#1"]
+        player.use_sink(spare)
+        events = player.update([h1, h2], 0.1)
+        assert {e.key.split("/")[0] for e in events if e.kind == "start"} == {"obstacle"}
+        player.close(0.2)

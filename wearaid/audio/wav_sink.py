@@ -26,16 +26,20 @@ from wearaid.errors import DeviceError
 class WavSink(AudioSink):
     """Records every voice to ``wav_path`` and ``log_path``.
 
+    The WAV is mixed as the session goes: everything before the latest ``now_s`` is final
+    (later voices start no earlier, and a stop only cuts what follows it), so it is written
+    out at each call and memory stays bounded on long simulated walks.
+
     Parameters
     ----------
-    wav_path : the WAV written on close (parent folders are created)
+    wav_path : the WAV (parent folders are created); complete once the sink is closed
     log_path : the JSON-lines event log, written as events happen
     sample_rate_hz : rate of every buffer and of the WAV
 
     Raises
     ------
     DeviceError
-        The log cannot be created (the "device" of this sink is its folder).
+        The files cannot be created (the "device" of this sink is its folder).
     """
 
     def __init__(self, wav_path: Path, log_path: Path, sample_rate_hz: int) -> None:
@@ -48,9 +52,19 @@ class WavSink(AudioSink):
             self._log: IO[str] = self.log_path.open("w", encoding="utf-8")
         except OSError as exc:
             raise DeviceError(f"audio.backend 'wav': cannot write {log_path}: {exc}") from exc
+        try:
+            self._wav = wave.open(str(self.wav_path), "wb")  # noqa: SIM115 - closed in _release
+        except OSError as exc:
+            self._log.close()
+            raise DeviceError(f"audio.backend 'wav': cannot write {wav_path}: {exc}") from exc
+        self._wav.setnchannels(2)
+        self._wav.setsampwidth(2)
+        self._wav.setframerate(sample_rate_hz)
         self._origin_s: float | None = None
-        # voice id -> (voice, samples, cut time or None)
-        self._voices: dict[int, tuple[Voice, NDArray[np.int16], float | None]] = {}
+        self._written = 0  # frames of the WAV already final and written
+        self._clipped = 0
+        # Voices not yet wholly written: id -> (start frame, samples, end frame after any cut)
+        self._active: dict[int, tuple[int, NDArray[np.int16], int]] = {}
         self._pending_end: dict[int, Voice] = {}
 
     def _write(self, record: dict[str, Any]) -> None:
@@ -59,6 +73,30 @@ class WavSink(AudioSink):
             self._log.flush()
         except OSError as exc:
             raise DeviceError(f"audio.backend 'wav': cannot write {self.log_path}: {exc}") from exc
+
+    def _frame(self, t_s: float) -> int:
+        origin = self._origin_s if self._origin_s is not None else t_s
+        return round((t_s - origin) * self.sample_rate_hz)
+
+    def _flush_audio(self, upto: int | None) -> None:
+        """Mix and write frames [written, upto) (None: up to the end of every voice)."""
+        if upto is None:
+            upto = max((end for _, _, end in self._active.values()), default=self._written)
+        if upto <= self._written:
+            return
+        mix = np.zeros((upto - self._written, 2), np.int32)
+        for vid, (start, samples, end) in list(self._active.items()):
+            lo, hi = max(start, self._written), min(end, upto)
+            if hi > lo:
+                mix[lo - self._written : hi - self._written] += samples[lo - start : hi - start]
+            if end <= upto:
+                del self._active[vid]
+        self._clipped += int(np.count_nonzero((mix > 32767) | (mix < -32768)))
+        try:
+            self._wav.writeframes(np.clip(mix, -32768, 32767).astype("<i2").tobytes())
+        except OSError as exc:
+            raise DeviceError(f"audio.backend 'wav': cannot write {self.wav_path}: {exc}") from exc
+        self._written = upto
 
     def _flush_ends(self, now_s: float | None) -> None:
         ended = sorted(
@@ -83,10 +121,13 @@ class WavSink(AudioSink):
         self._flush_ends(voice.start_s)
         if self._origin_s is None:
             self._origin_s = voice.start_s
+        # A caller whose clock went backwards cannot rewrite what is final: start it now.
+        start = max(self._frame(voice.start_s), self._written)
+        self._flush_audio(start)
         record = self._record("start", voice, voice.start_s)
         record["duration_s"] = round(voice.duration_s, 6)
         self._write(record)
-        self._voices[voice.voice_id] = (voice, samples, None)
+        self._active[voice.voice_id] = (start, samples, start + samples.shape[0])
         self._pending_end[voice.voice_id] = voice
 
     def _stop(self, voice: Voice, now_s: float) -> None:
@@ -94,38 +135,20 @@ class WavSink(AudioSink):
         if voice.voice_id not in self._pending_end:
             return  # already ended by itself (or never played here)
         del self._pending_end[voice.voice_id]
-        v, samples, _ = self._voices[voice.voice_id]
-        self._voices[voice.voice_id] = (v, samples, now_s)
+        cut = max(self._frame(now_s), self._written)
+        self._flush_audio(cut)
+        active = self._active.get(voice.voice_id)
+        if active is not None:  # absent when it ends on this very frame
+            start, samples, end = active
+            self._active[voice.voice_id] = (start, samples, min(end, cut))
         self._write(self._record("stop", voice, now_s))
-
-    def _mix(self) -> tuple[NDArray[np.int16], int]:
-        if not self._voices or self._origin_s is None:
-            return np.zeros((0, 2), np.int16), 0
-        fs = self.sample_rate_hz
-        spans = []
-        for voice, samples, cut_s in self._voices.values():
-            start = round((voice.start_s - self._origin_s) * fs)
-            n = samples.shape[0]
-            if cut_s is not None:
-                n = max(0, min(n, round((cut_s - voice.start_s) * fs)))
-            spans.append((start, samples[:n]))
-        total = max(start + s.shape[0] for start, s in spans)
-        mix = np.zeros((total, 2), np.int32)
-        for start, s in spans:
-            mix[start : start + s.shape[0]] += s
-        clipped = int(np.count_nonzero((mix > 32767) | (mix < -32768)))
-        return np.clip(mix, -32768, 32767).astype(np.int16), clipped
 
     def _release(self) -> None:
         try:
             self._flush_ends(None)
-            mix, clipped = self._mix()
+            self._flush_audio(None)
             try:
-                with wave.open(str(self.wav_path), "wb") as out:
-                    out.setnchannels(2)
-                    out.setsampwidth(2)
-                    out.setframerate(self.sample_rate_hz)
-                    out.writeframes(mix.astype("<i2").tobytes())
+                self._wav.close()
             except OSError as exc:
                 raise DeviceError(
                     f"audio.backend 'wav': cannot write {self.wav_path}: {exc}"
@@ -135,8 +158,8 @@ class WavSink(AudioSink):
                     "event": "close",
                     "wav": str(self.wav_path),
                     "origin_s": self._origin_s,
-                    "frames": int(mix.shape[0]),
-                    "clipped_samples": clipped,
+                    "frames": self._written,
+                    "clipped_samples": self._clipped,
                 }
             )
         finally:

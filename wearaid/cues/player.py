@@ -132,6 +132,7 @@ class CuePlayer:
             The sink failed to start a cue. The player stays usable (give it a new sink with
             :meth:`use_sink`); the failed cue is not counted as sounding.
         """
+        previous = self._state
         plan = plan_cues(
             hazards,
             now_s,
@@ -157,10 +158,17 @@ class CuePlayer:
             try:
                 voice = self.sink.play(self._bank.buffer(start.key), key=start.key, now_s=now_s)
             except OSError:
+                # What did not play is neither sounding nor remembered as cued, so it is
+                # started again on the next update (on a new sink, after use_sink).
                 failed = new_ids - set(self._voices)
-                self._state = replace(
-                    self._state,
-                    sounding=tuple(s for s in self._state.sounding if s.identity not in failed),
+                memory = dict(self._state.memory)
+                for identity in failed:
+                    if identity in previous.memory:
+                        memory[identity] = previous.memory[identity]
+                    else:
+                        memory.pop(identity, None)
+                self._state = PolicyState(
+                    tuple(s for s in self._state.sounding if s.identity not in failed), memory
                 )
                 raise
             self._voices[identity] = voice
