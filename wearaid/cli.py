@@ -24,8 +24,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "wearaid.sim.cli",
     "wearaid.evaluate.cli",
     "wearaid.capture.cli",
-    "wearaid.belt.cli",
     "wearaid.cues.cli",
+    "wearaid.belt.cli",
 )
 
 # A string: argparse._SubParsersAction is generic only in the stubs, not at runtime (3.11).

@@ -14,10 +14,12 @@ CAMERA_BACKENDS = {
     "replay": "wearaid.capture.replay:open_replay_camera",
 }
 
-#: imu.backend -> factory ``(config: Config, **options) -> Imu | None``
+#: imu.backend -> factory ``(config: Config, **options) -> Imu | None``; sim and replay take
+#: ``camera=`` (the camera whose frames they accompany)
 IMU_BACKENDS = {
     "sim": "wearaid.sim.camera:open_sim_imu",
     "none": "wearaid.capture.imu:open_no_imu",
+    "replay": "wearaid.capture.imu:open_replay_imu",
 }
 
 

@@ -1,11 +1,171 @@
-"""``wearaid eval ...``: the measures of DESIGN.md, as tables and as JSON."""
+"""``wearaid eval ...`` and ``wearaid frames ...``: DESIGN.md's measures, as tables and JSON."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, TypeAlias
+
+from wearaid.config import CONFIG_DIR, Config, load_config
+
+Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
+
+#: Hazard types whose scenarios make the planes benchmark (steps, curbs, stairs, drops).
+_STEP_TYPES = {"step_up", "step_down", "stairs_up", "stairs_down", "drop_off"}
 
 
-def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``wearaid eval`` and its sub-commands."""
+def _config(args: argparse.Namespace) -> Config:
+    return load_config(Path(args.config) if args.config else CONFIG_DIR / "sim.yaml")
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else (
+        f"{value:.{digits}f}"
+    )
+
+
+def print_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    """A plain-text table on stdout, columns padded to their widest cell."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+              for i, h in enumerate(headers)]
+    line = "  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True))
+    print(line)
+    print("  ".join("-" * w for w in widths))
+    for row in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
+
+
+def step_scenarios() -> list[str]:
+    """Built-in scenarios that expect a step, curb, stairs or drop-off."""
+    from wearaid.sim.scenario import builtin_scenario_names, load_scenario
+
+    names = []
+    for name in builtin_scenario_names():
+        scenario = load_scenario(name)
+        if any(str(e.type) in _STEP_TYPES for e in scenario.expect):
+            names.append(name)
+    return names
+
+
+def _planes_frames(args: argparse.Namespace, config: Config) -> Iterator[Any]:
+    from wearaid.evaluate.planes import frame_from_file, scenario_frames
+
+    inputs: list[str] = list(args.inputs) or step_scenarios()
+    scenario_names = [i for i in inputs if not i.endswith(".npz")]
+    for item in inputs:
+        if item.endswith(".npz"):
+            yield frame_from_file(Path(item), config)
+    if scenario_names:
+        yield from scenario_frames(scenario_names, config, args.times, args.seed)
+
+
+def _eval_planes(args: argparse.Namespace) -> int:
+    from wearaid.evaluate.planes import METHODS, evaluate_frames
+
+    config = _config(args)
+    methods = list(METHODS) if args.method == "all" else [args.method]
+
+    def progress(entry: dict[str, Any]) -> None:
+        parts = [f"{m}={_fmt(entry[m]['misclassification'])}" for m in methods]
+        print(f"eval planes: {entry['name']}: {' '.join(parts)}", file=sys.stderr)
+
+    report = evaluate_frames(_planes_frames(args, config), config, methods,
+                             Path(args.overlay) if args.overlay else None, progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    headers = ["frame"] + [f"{m} mis" for m in methods] + [f"{m} planes" for m in methods] + [
+        f"{m} ms" for m in methods
+    ]
+    rows = [
+        [f["name"]]
+        + [_fmt(f[m]["misclassification"]) for m in methods]
+        + [str(f[m]["planes"]) for m in methods]
+        + [_fmt(f[m]["ms"], 1) for m in methods]
+        for f in report["frames"]
+    ]
+    print_table(headers, rows)
+    summary = report["summary"]
+    for m in methods:
+        s = summary[m]
+        print(f"{m}: mean {_fmt(s['mean'])}, max {_fmt(s['max'])}, median "
+              f"{_fmt(s['median_ms'], 1)} ms per frame")
+    lo, hi = summary["range_m"]
+    print(f"depth range used: {lo:g}-{hi:g} m")
+    return 0
+
+
+def _eval_depth(args: argparse.Namespace) -> int:
+    from wearaid.evaluate.depth import evaluate_depth
+
+    config = _config(args)
+    names = list(args.scenarios) or None
+
+    def progress(msg: str) -> None:
+        print(f"eval depth: {msg}", file=sys.stderr)
+
+    report = evaluate_depth(config, names, seed=args.seed, real_data=not args.no_real,
+                            progress=progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    bands = ["0-1", "1-2", "2-3", "3-5"]
+    rows = []
+    for entry in [*report["scenarios"], {"name": "overall (simulated)", **report["overall"]},
+                  *report.get("real", [])]:
+        rows.append([entry["name"], _fmt(entry["valid_fraction"]),
+                     _fmt(entry["bad_pixel_rate"])]
+                    + [_fmt(entry["median_abs_error_m"].get(b, float("nan"))) for b in bands])
+    print_table(["source", "valid", "bad>1px"] + [f"err {b} m" for b in bands], rows)
+    return 0
+
+
+def _import_kinect(args: argparse.Namespace) -> int:
+    from wearaid.evaluate.frames import import_kinect_stairs
+
+    for path in import_kinect_stairs(Path(args.source), Path(args.out)):
+        print(path)
+    return 0
+
+
+def register(sub: Subparsers) -> None:
+    """Add ``wearaid eval`` and ``wearaid frames``."""
     ev = sub.add_parser("eval", help="evaluate depth, planes and hazards against ground truth")
-    ev.add_subparsers(dest="eval_command", required=True)
+    ev_sub = ev.add_subparsers(dest="eval_command", required=True)
+
+    planes = ev_sub.add_parser(
+        "planes", help="the seed's Table 1: misclassification of ransac vs tensor voting"
+    )
+    planes.add_argument("inputs", nargs="*",
+                        help="scenario names or labelled frame .npz files (default: every "
+                        "built-in scenario with steps, curbs, stairs or drops)")
+    planes.add_argument("--method", choices=["ransac", "tensor_voting", "all"], default="all")
+    planes.add_argument("--overlay", metavar="DIR", help="write PNGs like the paper's figures")
+    planes.add_argument("--times", type=float, nargs="+", metavar="T",
+                        help="walk times of the rendered frames (default: 5%%, 35%%, 65%%)")
+    planes.add_argument("--seed", type=int, default=0)
+    planes.add_argument("--config", help="config file (default config/sim.yaml)")
+    planes.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    planes.set_defaults(func=_eval_planes)
+
+    depth = ev_sub.add_parser("depth", help="stereo depth against rendered and real truth")
+    depth.add_argument("scenarios", nargs="*", help="scenario names (default: all built-in)")
+    depth.add_argument("--seed", type=int, default=0)
+    depth.add_argument("--no-real", action="store_true",
+                       help="skip the real pairs of ../shared/data")
+    depth.add_argument("--config", help="config file (default config/sim.yaml)")
+    depth.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    depth.set_defaults(func=_eval_depth)
+
+    frames = sub.add_parser("frames", help="labelled frame files")
+    frames_sub = frames.add_subparsers(dest="frames_command", required=True)
+    kin = frames_sub.add_parser(
+        "import-kinect", help="turn ../shared/data/kinect2_stairs into labelled frames"
+    )
+    kin.add_argument("source", help="the kinect2_stairs folder")
+    kin.add_argument("--out", required=True, help="folder for the .npz files")
+    kin.set_defaults(func=_import_kinect)

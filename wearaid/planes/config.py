@@ -8,13 +8,107 @@ from wearaid.schema import param
 
 
 @dataclass(frozen=True)
+class VoxelConfig:
+    """Image cells and their RANSAC + SVD plane fits (the seed's voxel baseline)."""
+
+    cell_px: int = param(8, help="side of a cell at 320 px image width (scaled with the width)",
+                         unit="px", min=2, max=64)
+    planes_per_cell: int = param(2, help="planes RANSAC may find in one cell (a cell can "
+                                 "straddle a step's edge)", min=1, max=3)
+    min_points: int = param(6, help="a plane needs this many points; a sparser cell is a ball "
+                            "voxel (no normal)", min=3, max=1000)
+    score_points: int = param(16, help="points of a cell that score each RANSAC hypothesis",
+                              min=3, max=4096)
+    ransac_iterations: int = param(10, help="RANSAC hypotheses per cell and round", min=1,
+                                   max=200)
+    ransac_inlier_m: float = param(0.01, help="point-to-plane distance of a RANSAC inlier at "
+                                   "1 m; grows with depth squared like stereo noise", unit="m",
+                                   min=0.001, max=0.2)
+    seed: int = param(0, help="seed of the RANSAC sampling (results are reproducible)", min=0)
+
+
+@dataclass(frozen=True)
+class TensorVotingConfig:
+    """Tensor voting among voxel centroids (Medioni, Lee, Tang 2000)."""
+
+    sigma_cells: float = param(2.0, help="scale of a voter's field in cell widths at its depth "
+                               "(the field grows with distance, as the cells do)", min=0.5,
+                               max=10.0)
+    sigma_min_m: float = param(0.05, help="smallest scale of the voting field", unit="m",
+                               min=0.005, max=1.0)
+    reach_sigmas: float = param(2.0, help="votes are cast out to this many sigma", min=1.0,
+                                max=5.0)
+    max_neighbours: int = param(24, help="voters considered per receiver (nearest first)",
+                                min=4, max=200)
+    curvature_weight: float = param(
+        1.7, help="c of the decay function as c' * sigma^4; 1.7 gives a vote of about 0.01 "
+        "at the 45 degree limit and distance sigma", min=0.0, max=100.0,
+    )
+    passes: int = param(2, help="voting passes (the second votes with the refined sticks)",
+                        min=1, max=4)
+    self_weight: float = param(1.0, help="weight of a voxel's own initial tensor in its sum",
+                               min=0.0, max=100.0)
+    outlier_saliency: float = param(
+        0.1, help="a voxel whose surface saliency is below this fraction of the median is an "
+        "outlier", min=0.0, max=1.0,
+    )
+
+
+@dataclass(frozen=True)
+class ClusterConfig:
+    """Hough voting on orientation, then on offset; segments; the final per-point assignment."""
+
+    up_correction_max_deg: float = param(
+        6.0, help="the up vector may be corrected by at most this much toward the large level "
+        "planes' fitted normal (0 trusts the IMU)", unit="deg", min=0.0, max=30.0,
+    )
+    up_min_plane_points: int = param(2000, help="a level plane needs this many points to "
+                                     "correct the up vector", min=10, max=10000000)
+    candidates: int = param(5, help="planes each point may choose among (its cell's and "
+                            "neighbours')", min=1, max=27)
+    angle_bin_deg: float = param(1.0, help="bin of the angle-to-up histogram", unit="deg",
+                                 min=0.1, max=10.0)
+    horizontal_max_deg: float = param(15.0, help="a plane within this angle of level is "
+                                      "horizontal (a 1:12 ramp is 4.8 deg)", unit="deg",
+                                      min=1.0, max=45.0)
+    vertical_min_deg: float = param(70.0, help="a plane at least this far from level is "
+                                    "vertical", unit="deg", min=45.0, max=89.0)
+    tilted_min_share: float = param(0.15, help="a tilted orientation cluster (neither level nor "
+                                    "upright) needs this share of all votes", min=0.0, max=1.0)
+    azimuth_bin_deg: float = param(3.0, help="bin of the vertical planes' azimuth histogram",
+                                   unit="deg", min=0.5, max=30.0)
+    azimuth_window_deg: float = param(15.0, help="vertical voxels within this azimuth of a "
+                                      "peak join it", unit="deg", min=1.0, max=45.0)
+    offset_bin_m: float = param(0.01, help="bin of the plane-offset histograms", unit="m",
+                                min=0.001, max=0.2)
+    offset_sigma_m: float = param(0.005, help="offset uncertainty of a voxel at 1 m (grows "
+                                  "with depth squared)", unit="m", min=0.001, max=0.2)
+    offset_sigma_max_m: float = param(0.05, help="cap on a voxel's offset uncertainty",
+                                      unit="m", min=0.005, max=0.5)
+    min_plane_separation_m: float = param(0.035, help="parallel planes closer than this are "
+                                          "one (below the 4 cm smallest step)", unit="m",
+                                          min=0.005, max=0.5)
+    min_plane_points: int = param(60, help="a plane or segment needs this many points",
+                                  min=3, max=100000)
+    point_inlier_m: float = param(0.03, help="a point joins a nearby plane within this "
+                                  "distance at 1 m (grows with depth squared)", unit="m",
+                                  min=0.001, max=0.5)
+    point_inlier_max_m: float = param(0.15, help="cap on the per-point inlier distance",
+                                      unit="m", min=0.01, max=1.0)
+
+
+@dataclass(frozen=True)
 class PlanesConfig:
     """The planar step detector."""
 
-    method: str = param("tensor_voting", help="'ransac' (the seed's baseline) or 'tensor_voting'")
-    voxel_size_m: float = param(
-        0.1, help="side of the voxels whose points share a plane fit", unit="m", min=0.01, max=1.0
-    )
+    method: str = param("tensor_voting", help="'ransac' (the seed's baseline) or "
+                        "'tensor_voting'")
+    voxels: VoxelConfig = param(factory=VoxelConfig, help="voxel fits")
+    tensor_voting: TensorVotingConfig = param(factory=TensorVotingConfig, help="tensor voting")
+    clustering: ClusterConfig = param(factory=ClusterConfig, help="Hough clustering")
+    prior_pitch_deg: float = param(30.0, help="eyepiece pitch assumed when there is no IMU, "
+                                   "before the up vector is estimated from the data",
+                                   unit="deg", min=-10.0, max=90.0)
 
     def __post_init__(self) -> None:
         if self.method not in ("ransac", "tensor_voting"):

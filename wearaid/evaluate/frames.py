@@ -1,0 +1,217 @@
+"""Labelled frames (DESIGN.md "Data formats"): loading, validation, and importing real data.
+
+A labelled frame is one ``.npz`` with any of ``left``/``right`` (rectified uint8), ``points``
+(HxWx3 float32, camera frame, NaN unknown) or ``depth`` (HxW float32 metres) with ``K``,
+``labels`` (HxW uint8: 0 unlabelled, 1 horizontal, 2 vertical, 3 other), ``up`` and
+``planes``. We also read ``baseline_m`` (a stereo pair without points needs it) and ``name``.
+"""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
+from wearaid.errors import DataError
+
+
+@dataclass(frozen=True)
+class LabelledFrame:
+    """A frame to score, from any source.
+
+    Attributes
+    ----------
+    name : a short name (the file's stem unless the file says otherwise)
+    points : (H, W, 3) float32 camera frame or None
+    left, right : (H, W) uint8 rectified images or None
+    K : (3, 3) float64 or None
+    baseline_m : stereo baseline or None
+    labels : (H, W) uint8 or None
+    up : (3,) float64 or None
+    planes : (H, W) int32 or None
+    depth_truth : (H, W) float32 ground-truth depth (rendered frames) or None
+    """
+
+    name: str
+    points: NDArray[np.float32] | None
+    left: NDArray[np.uint8] | None
+    right: NDArray[np.uint8] | None
+    K: NDArray[np.float64] | None
+    baseline_m: float | None
+    labels: NDArray[np.uint8] | None
+    up: NDArray[np.float64] | None
+    planes: NDArray[np.int32] | None
+    depth_truth: NDArray[np.float32] | None
+
+
+def points_from_depth(depth: NDArray[np.floating], K: NDArray[np.float64]) -> NDArray[np.float32]:
+    """(H, W) metric depth (0 or NaN unknown) to an (H, W, 3) float32 camera-frame cloud."""
+    height, width = depth.shape
+    z = np.asarray(depth, dtype=np.float32).copy()
+    z[~np.isfinite(z) | (z <= 0)] = np.nan
+    u = (np.arange(width, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0])
+    v = (np.arange(height, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1])
+    return np.stack([u[None, :] * z, v[:, None] * z, z], axis=-1)
+
+
+def load_labelled_frame(path: Path) -> LabelledFrame:
+    """Read and validate a labelled frame file; a DataError names the key and what is wrong."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path}: not a readable .npz labelled frame: {exc}") from exc
+
+    def get(key: str, dtype: type, ndim: int, last: int | None = None) -> NDArray[Any] | None:
+        if key not in arrays:
+            return None
+        arr = arrays[key]
+        if arr.ndim != ndim or (last is not None and arr.shape[-1] != last):
+            raise DataError(f"{path}: {key}: expected {ndim} dimensions"
+                            f"{'' if last is None else f' ending in {last}'}, got shape "
+                            f"{arr.shape}")
+        if dtype is np.uint8 and arr.dtype != np.uint8:
+            raise DataError(f"{path}: {key}: expected uint8, got {arr.dtype}")
+        return np.asarray(arr, dtype=dtype)
+
+    left = get("left", np.uint8, 2)
+    right = get("right", np.uint8, 2)
+    points = get("points", np.float32, 3, 3)
+    depth = get("depth", np.float32, 2)
+    labels = get("labels", np.uint8, 2)
+    planes = get("planes", np.int32, 2)
+    K = get("K", np.float64, 2)
+    if K is not None and K.shape != (3, 3):
+        raise DataError(f"{path}: K: expected shape (3, 3), got {K.shape}")
+    up = arrays.get("up")
+    if up is not None:
+        up = np.asarray(up, dtype=np.float64).reshape(-1)
+        if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-9:
+            raise DataError(f"{path}: up: expected a finite non-zero 3-vector, got {up!r}")
+        up = up / np.linalg.norm(up)
+    baseline = arrays.get("baseline_m")
+    baseline_m = float(baseline) if baseline is not None else None
+    name = str(arrays["name"]) if "name" in arrays else path.stem
+    shapes = {k: a.shape[:2] for k, a in
+              (("left", left), ("right", right), ("points", points), ("depth", depth),
+               ("labels", labels), ("planes", planes)) if a is not None}
+    if len(set(shapes.values())) > 1:
+        raise DataError(f"{path}: arrays disagree in size: {shapes}")
+    if points is None and depth is not None:
+        if K is None:
+            raise DataError(f"{path}: depth: needs K (3x3 intrinsics) to make points")
+        points = points_from_depth(depth, K)
+    if points is None and (left is None or right is None):
+        raise DataError(f"{path}: expected points, depth with K, or left and right images")
+    if points is None and (K is None or baseline_m is None):
+        raise DataError(f"{path}: left/right without points need K and baseline_m")
+    return LabelledFrame(
+        name=name, points=None if points is None else points.astype(np.float32), left=left,
+        right=right, K=K, baseline_m=baseline_m, labels=labels,
+        up=up, planes=planes,
+        depth_truth=depth if "points" in arrays and depth is not None else None,
+    )
+
+
+# ----------------------------------------------------------------------------- Kinect stairs
+
+
+def read_pcd_xyz(path: Path, width: int, height: int) -> NDArray[np.float32]:
+    """The x, y, z fields of an organised binary PCL cloud with fields x y z rgba (float32)."""
+    raw = path.read_bytes()
+    marker = raw.find(b"DATA binary\n")
+    if marker < 0:
+        raise DataError(f"{path}: not a binary PCD file (no 'DATA binary' line)")
+    header = raw[:marker].decode("ascii", errors="replace")
+    if not re.search(r"^FIELDS x y z rgba$", header, re.MULTILINE):
+        raise DataError(f"{path}: expected FIELDS x y z rgba")
+    body = raw[marker + len(b"DATA binary\n"):][: width * height * 16]
+    if len(body) != width * height * 16:
+        raise DataError(f"{path}: expected {width * height * 16} data bytes, got {len(body)}")
+    rec = np.frombuffer(body, dtype=np.float32).reshape(height, width, 4)
+    return rec[..., :3].copy()
+
+
+def kabsch(src: NDArray[np.float64], dst: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation R minimising |R src - dst| over matched (N, 3) point sets (no translation)."""
+    h = src.T @ dst
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rotation: NDArray[np.float64] = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rotation
+
+
+def label_by_local_normals(
+    points: NDArray[np.float32], up: NDArray[np.float64], *, window: int = 7,
+    horizontal_deg: float = 20.0, vertical_deg: float = 70.0, max_roughness_m: float = 0.006,
+) -> NDArray[np.uint8]:
+    """Horizontal/vertical labels from local PCA normals of an organized cloud and true up.
+
+    A pixel is labelled only where its ``window`` x ``window`` neighbourhood is complete and
+    flat (RMS distance to its plane under ``max_roughness_m``, so edges and depth jumps are left
+    out) and its normal is clearly level (within ``horizontal_deg``) or upright (beyond
+    ``vertical_deg``); everything else stays 0 (unlabelled) and is not scored.
+    """
+    valid = np.asarray(np.isfinite(points).all(axis=2), dtype=bool)
+    p = np.where(valid[..., None], points, 0.0).astype(np.float64)
+    box = (window, window)
+    n = np.asarray(cv2.boxFilter(valid.astype(np.float64), -1, box, normalize=False))
+    mean = np.stack([np.asarray(cv2.boxFilter(p[..., i], -1, box, normalize=False))
+                     for i in range(3)], -1) / np.maximum(n, 1)[..., None]
+    cov = np.empty((*valid.shape, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            s = cv2.boxFilter(p[..., i] * p[..., j], -1, box, normalize=False)
+            cov[..., i, j] = s / np.maximum(n, 1) - mean[..., i] * mean[..., j]
+            cov[..., j, i] = cov[..., i, j]
+    vals, vecs = np.linalg.eigh(cov)
+    normal = vecs[..., 0]
+    rough = np.sqrt(np.maximum(vals[..., 0], 0.0))
+    angle = np.degrees(np.arccos(np.clip(np.abs(normal @ up), 0.0, 1.0)))
+    ok = valid & (n >= window * window) & (rough <= max_roughness_m)
+    labels = np.zeros(valid.shape, dtype=np.uint8)
+    labels[ok & (angle <= horizontal_deg)] = LABEL_HORIZONTAL
+    labels[ok & (angle >= vertical_deg)] = LABEL_VERTICAL
+    return labels
+
+
+def import_kinect_stairs(folder: Path, out_dir: Path) -> list[Path]:
+    """Turn the Kinect v2 stair frames of ``../shared/data/kinect2_stairs`` into labelled frames.
+
+    Points come from ``000X_depth.png`` (millimetres) through the intrinsics recovered from the
+    clouds; the up vector from the rotation between those points and the gravity-aligned
+    ``000X_cloud.pcd`` (its +x is down), fitted here by Kabsch rather than copied; labels from
+    :func:`label_by_local_normals`.
+    """
+    fx = fy = 365.32
+    cx, cy = 254.69, 208.55
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    depth_files = sorted(folder.glob("*_depth.png"))
+    if not depth_files:
+        raise DataError(f"{folder}: no *_depth.png files (expected the kinect2_stairs set)")
+    for depth_path in depth_files:
+        stem = depth_path.name.removesuffix("_depth.png")
+        raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
+        if raw is None or raw.dtype != np.uint16:
+            raise DataError(f"{depth_path}: expected a 16-bit depth PNG")
+        depth = raw.astype(np.float32) / 1000.0
+        points = points_from_depth(depth, K)
+        cloud = read_pcd_xyz(folder / f"{stem}_cloud.pcd", raw.shape[1], raw.shape[0])
+        both = np.isfinite(points).all(2) & (np.abs(cloud).sum(2) > 0) & np.isfinite(cloud).all(2)
+        R = kabsch(points[both].astype(np.float64), cloud[both].astype(np.float64))
+        up = -R[0, :]  # the cloud's +x is down; R maps camera to cloud
+        labels = label_by_local_normals(points, up)
+        path = out_dir / f"kinect2_stairs_{stem}.npz"
+        np.savez_compressed(path, points=points, depth=depth, K=K, labels=labels, up=up,
+                            name=np.array(f"kinect2_stairs_{stem}"))
+        written.append(path)
+    return written

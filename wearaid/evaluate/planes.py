@@ -1,0 +1,200 @@
+"""The seed's Table 1: horizontal-vs-vertical misclassification of the planar step detector.
+
+Misclassification (DESIGN.md): over the points with a ground-truth label of horizontal or
+vertical and a valid 3D point in the input cloud, the fraction whose predicted class differs;
+a point the method leaves unassigned counts as misclassified.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
+from wearaid.config import Config
+from wearaid.depth.calibration import StereoCalibration
+from wearaid.depth.stereo import DepthStage
+from wearaid.errors import DataError
+from wearaid.evaluate.frames import LabelledFrame, load_labelled_frame
+from wearaid.planes.detector import PlanarModel, detect_planes
+
+METHODS = ("ransac", "tensor_voting")
+
+#: Colours (BGR) of the overlays, as in the paper's figures: horizontal red, vertical blue.
+_COLOURS = {
+    0: (40, 40, 40),
+    LABEL_HORIZONTAL: (40, 40, 230),
+    LABEL_VERTICAL: (230, 90, 30),
+    LABEL_OTHER: (60, 200, 60),
+}
+
+
+def misclassification(
+    predicted: NDArray[np.uint8], truth: NDArray[np.uint8], points: NDArray[np.float32]
+) -> tuple[float, int]:
+    """The seed's measure and the number of points it was taken over."""
+    scored = ((truth == LABEL_HORIZONTAL) | (truth == LABEL_VERTICAL)) & np.isfinite(
+        points
+    ).all(axis=2)
+    n = int(scored.sum())
+    if n == 0:
+        return float("nan"), 0
+    return float(np.mean(predicted[scored] != truth[scored])), n
+
+
+@dataclass(frozen=True)
+class EvalFrame:
+    """A frame ready to score: the cloud our pipeline sees and the truth."""
+
+    name: str
+    points: NDArray[np.float32]
+    labels: NDArray[np.uint8]
+    up: NDArray[np.float64] | None
+    K: NDArray[np.float64] | None
+    image: NDArray[np.uint8] | None
+    camera_height_m: float
+    truth_planes: NDArray[np.int32] | None = None
+    truth_depth: NDArray[np.float32] | None = None
+
+
+def frame_from_file(path: Path, config: Config) -> EvalFrame:
+    """A labelled frame file as an EvalFrame (stereo pairs go through our depth stage)."""
+    frame: LabelledFrame = load_labelled_frame(path)
+    if frame.labels is None:
+        raise DataError(f"{path}: labels: required to score planes")
+    points = frame.points
+    if points is None:
+        if frame.left is None or frame.right is None or frame.K is None or not frame.baseline_m:
+            raise DataError(f"{path}: needs points, or left, right, K and baseline_m")
+        height, width = frame.left.shape
+        calib = StereoCalibration(
+            image_size=(width, height), K1=frame.K, D1=np.zeros(5), K2=frame.K.copy(),
+            D2=np.zeros(5), R=np.eye(3), T=np.array([-frame.baseline_m, 0.0, 0.0]),
+            rectified=True,
+        )
+        points = DepthStage(calib, config.depth).process(frame.left, frame.right).points
+    return EvalFrame(
+        name=frame.name, points=points, labels=frame.labels, up=frame.up, K=frame.K,
+        image=frame.left, camera_height_m=config.sim.camera_height_m,
+        truth_planes=frame.planes,
+    )
+
+
+def scenario_frames(
+    names: Sequence[str], config: Config, times: Sequence[float] | None, seed: int
+) -> Iterator[EvalFrame]:
+    """Rendered frames of built-in (or file) scenarios, through our own depth stage."""
+    from wearaid.sim.render import renderer_for, rig_calibration
+    from wearaid.sim.scenario import load_scenario
+
+    stage = DepthStage(rig_calibration(config.sim), config.depth)
+    for name in names:
+        scenario = load_scenario(name)
+        renderer = renderer_for(scenario, config.sim)
+        duration = scenario.walk.duration_s
+        at = list(times) if times else [duration * f for f in (0.05, 0.35, 0.65)]
+        for t in at:
+            rendered = renderer.render(t, seed)
+            depth = stage.process(rendered.left, rendered.right)
+            height = float(rendered.world_from_camera[1, 3]) - scenario.ground.height_m
+            yield EvalFrame(
+                name=f"{scenario.name}@{t:.1f}s", points=depth.points, labels=rendered.labels,
+                up=rendered.up_imu, K=depth.K, image=rendered.left,
+                camera_height_m=height, truth_planes=rendered.planes,
+                truth_depth=rendered.depth,
+            )
+
+
+def run_method(frame: EvalFrame, config: Config, method: str) -> tuple[PlanarModel, float]:
+    """Detect planes with ``method``; return the model and its wall time in ms."""
+    planes_cfg = dataclasses.replace(config.planes, method=method)
+    t0 = time.perf_counter()
+    model = detect_planes(frame.points, planes_cfg, frame.up, K=frame.K,
+                          expected_camera_height_m=frame.camera_height_m)
+    return model, (time.perf_counter() - t0) * 1e3
+
+
+def colour_labels(labels: NDArray[np.uint8], valid: NDArray[np.bool_] | None = None) -> (
+    NDArray[np.uint8]
+):
+    """(H, W) labels to a BGR image: horizontal red, vertical blue, other green, none grey."""
+    out = np.zeros((*labels.shape, 3), dtype=np.uint8)
+    for label, colour in _COLOURS.items():
+        out[labels == label] = colour
+    if valid is not None:
+        out[~valid] = (0, 0, 0)
+    return out
+
+
+def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel]) -> None:
+    """Write the paper's figure: input, ground truth, ransac, tensor voting, side by side."""
+    valid = np.asarray(np.isfinite(frame.points).all(axis=2), dtype=bool)
+    if frame.image is not None:
+        base = cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR)
+    else:
+        z = np.nan_to_num(frame.points[..., 2], nan=0.0)
+        scale = 255.0 / max(float(z.max()), 1e-6)
+        base = cv2.applyColorMap((z * scale).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    panels = [("input", base), ("ground truth", colour_labels(frame.labels))]
+    for method, model in models.items():
+        panels.append((method, colour_labels(model.labels, valid)))
+    height, width = base.shape[:2]
+    tiles = []
+    for title, img in panels:
+        tile = np.zeros((height + 22, width, 3), dtype=np.uint8)
+        tile[22:] = img
+        cv2.putText(tile, title, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+        tiles.append(tile)
+    cv2.imwrite(str(path), np.concatenate(tiles, axis=1))
+
+
+def evaluate_frames(
+    frames: Iterator[EvalFrame], config: Config, methods: Sequence[str],
+    overlay_dir: Path | None, progress: Any = None,
+) -> dict[str, Any]:
+    """Score every frame with every method; the JSON of ``wearaid eval planes``."""
+    results: list[dict[str, Any]] = []
+    if overlay_dir is not None:
+        overlay_dir.mkdir(parents=True, exist_ok=True)
+    for frame in frames:
+        entry: dict[str, Any] = {"name": frame.name}
+        models: dict[str, PlanarModel] = {}
+        for method in methods:
+            model, ms = run_method(frame, config, method)
+            mis, n = misclassification(model.labels, frame.labels, frame.points)
+            entry[method] = {
+                "misclassification": mis,
+                "planes": len(model.planes),
+                "ms": ms,
+                "scored_points": n,
+                "up_source": model.up_source,
+                "stage_ms": model.timings_ms,
+            }
+            models[method] = model
+        if overlay_dir is not None:
+            safe = frame.name.replace("@", "_at_").replace("/", "_")
+            overlay_png(overlay_dir / f"{safe}.png", frame, models)
+        results.append(entry)
+        if progress is not None:
+            progress(entry)
+    summary: dict[str, Any] = {}
+    for method in methods:
+        vals = [r[method]["misclassification"] for r in results
+                if np.isfinite(r[method]["misclassification"])]
+        times = [r[method]["ms"] for r in results]
+        summary[method] = {
+            "mean": float(np.mean(vals)) if vals else float("nan"),
+            "max": float(np.max(vals)) if vals else float("nan"),
+            "median_ms": float(np.median(times)) if times else float("nan"),
+        }
+    summary["range_m"] = [config.depth.min_range_m, config.depth.max_range_m]
+    return {"frames": results, "summary": summary}

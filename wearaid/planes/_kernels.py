@@ -1,0 +1,429 @@
+"""The planar detector's inner loops, compiled with numba.
+
+numpy alone spent about 100 ms a 320x240 frame here, most of it in temporaries of the per-cell
+RANSAC and of the per-pixel plane assignment; these loops touch each pixel a few times and
+allocate nothing per pixel. Plane fits are in inverse depth (see ``voxels.py``): a plane is
+``w = a·x̃ + b·ỹ + c`` with ``x̃ = x/z``, ``ỹ = y/z``, ``w = 1/z``. Least-squares sums of a set
+of points are kept as a 10-vector ``S = (n, Σx̃, Σỹ, Σw, Σx̃², Σx̃ỹ, Σỹ², Σx̃w, Σỹw, Σw²)`` so
+sets can be merged by adding their sums.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+N_SUMS = 10
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _jit(fn: _F) -> _F:
+    """Compile with numba (cached on disk, releasing the GIL), keeping the signature for mypy."""
+    return cast(_F, numba.njit(cache=True, nogil=True)(fn))
+
+
+@_jit
+def solve_sums(s: NDArray[np.float64]) -> tuple[float, float, float, bool]:
+    """Least-squares (a, b, c) from one sums vector; ok False when ill-posed."""
+    n, sx, sy, _sw, sxx, sxy, syy, sxw, syw = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]
+    sw = s[3]
+    # Normal matrix [[sxx, sxy, sx], [sxy, syy, sy], [sx, sy, n]], rhs [sxw, syw, sw].
+    det = sxx * (syy * n - sy * sy) - sxy * (sxy * n - sy * sx) + sx * (sxy * sy - syy * sx)
+    if n < 3 or abs(det) <= 1e-14 * max(n, 1.0) ** 3 * 1e-6:
+        return 0.0, 0.0, 0.0, False
+    a = (sxw * (syy * n - sy * sy) - sxy * (syw * n - sy * sw) + sx * (syw * sy - syy * sw)) / det
+    b = (sxx * (syw * n - sw * sy) - sxw * (sxy * n - sy * sx) + sx * (sxy * sw - syw * sx)) / det
+    c = (sxx * (syy * sw - sy * syw) - sxy * (sxy * sw - sy * sxw) + sx * (sxy * syw - syy * sxw)
+         ) / det
+    return a, b, c, True
+
+
+@_jit
+def _rms_of(s: NDArray[np.float64], a: float, b: float, c: float) -> float:
+    n = s[0]
+    if n <= 0:
+        return 0.0
+    # Σ (a x + b y + c - w)² expanded in the sums.
+    val = (a * a * s[4] + b * b * s[6] + c * c * n + s[9]
+           + 2 * a * b * s[5] + 2 * a * c * s[1] + 2 * b * c * s[2]
+           - 2 * a * s[7] - 2 * b * s[8] - 2 * c * s[3])
+    return math.sqrt(max(val / n, 0.0))
+
+
+@_jit
+def fit_cells(
+    pts: NDArray[np.float32], cell: int, planes_per_cell: int, min_points: int,
+    score_points: int, iterations: int, tol_w: float, seed: int,
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+           NDArray[np.bool_], NDArray[np.int32]]:
+    """RANSAC then least squares in inverse depth, up to ``planes_per_cell`` per cell.
+
+    Returns
+    -------
+    vox_cell : (V,) cell index (row-major over the cell grid)
+    vox_sums : (V, 10) least-squares sums of each voxel's points
+    vox_centroid : (V, 3) mean point, camera frame
+    vox_abc : (V, 3) inverse-depth plane (zero for ball voxels)
+    vox_stick : (V,) a plane was fitted
+    pixel_voxel : (H, W) voxel of each pixel, -1 where none
+    """
+    np.random.seed(seed)  # noqa: NPY002 - numba supports only the legacy global generator
+    height, width = pts.shape[0], pts.shape[1]
+    rows, cols = height // cell, width // cell
+    m = cell * cell
+    max_vox = rows * cols * planes_per_cell
+    vox_cell = np.empty(max_vox, dtype=np.int64)
+    vox_sums = np.zeros((max_vox, N_SUMS))
+    vox_centroid = np.zeros((max_vox, 3))
+    vox_abc = np.zeros((max_vox, 3))
+    vox_stick = np.zeros(max_vox, dtype=np.bool_)
+    pixel_voxel = np.full((height, width), -1, dtype=np.int32)
+    fx = np.empty(m)
+    fy = np.empty(m)
+    fw = np.empty(m)
+    px = np.empty((m, 3))
+    pix_r = np.empty(m, dtype=np.int64)
+    pix_c = np.empty(m, dtype=np.int64)
+    avail = np.empty(m, dtype=np.bool_)
+    idx = np.empty(m, dtype=np.int64)
+    n_vox = 0
+    for cr in range(rows):
+        for cc in range(cols):
+            n = 0
+            for dr in range(cell):
+                for dc in range(cell):
+                    r, c = cr * cell + dr, cc * cell + dc
+                    z = pts[r, c, 2]
+                    if z > 0 and math.isfinite(z) and math.isfinite(pts[r, c, 0]) and \
+                            math.isfinite(pts[r, c, 1]):
+                        fx[n] = pts[r, c, 0] / z
+                        fy[n] = pts[r, c, 1] / z
+                        fw[n] = 1.0 / z
+                        px[n, 0], px[n, 1], px[n, 2] = pts[r, c, 0], pts[r, c, 1], z
+                        pix_r[n], pix_c[n] = r, c
+                        avail[n] = True
+                        n += 1
+            if n == 0:
+                continue
+            cell_id = cr * cols + cc
+            if n < min_points:  # a ball voxel over all its points
+                s = vox_sums[n_vox]
+                for i in range(n):
+                    pixel_voxel[pix_r[i], pix_c[i]] = n_vox
+                    vox_centroid[n_vox] += px[i]
+                    s[0] += 1.0
+                vox_centroid[n_vox] /= n
+                vox_cell[n_vox] = cell_id
+                n_vox += 1
+                continue
+            for _round in range(planes_per_cell):
+                k = 0
+                for i in range(n):
+                    if avail[i]:
+                        idx[k] = i
+                        k += 1
+                if k < min_points:
+                    break
+                stride = max(1, k // score_points)
+                best_score, ba, bb, bc = -1, 0.0, 0.0, 0.0
+                for _it in range(iterations):
+                    i0 = idx[np.random.randint(k)]  # noqa: NPY002
+                    i1 = idx[np.random.randint(k)]  # noqa: NPY002
+                    i2 = idx[np.random.randint(k)]  # noqa: NPY002
+                    # Solve [x y 1] (a b c) = w through the three points (Cramer).
+                    det = (fx[i0] * (fy[i1] - fy[i2]) - fy[i0] * (fx[i1] - fx[i2])
+                           + (fx[i1] * fy[i2] - fx[i2] * fy[i1]))
+                    if abs(det) < 1e-12:
+                        continue
+                    ha = (fw[i0] * (fy[i1] - fy[i2]) - fy[i0] * (fw[i1] - fw[i2])
+                         + (fw[i1] * fy[i2] - fw[i2] * fy[i1])) / det
+                    hb = (fx[i0] * (fw[i1] - fw[i2]) - fw[i0] * (fx[i1] - fx[i2])
+                         + (fx[i1] * fw[i2] - fx[i2] * fw[i1])) / det
+                    hc = (fx[i0] * (fy[i1] * fw[i2] - fy[i2] * fw[i1])
+                         - fy[i0] * (fx[i1] * fw[i2] - fx[i2] * fw[i1])
+                         + fw[i0] * (fx[i1] * fy[i2] - fx[i2] * fy[i1])) / det
+                    score = 0
+                    for j in range(0, k, stride):
+                        q = idx[j]
+                        if abs(ha * fx[q] + hb * fy[q] + hc - fw[q]) <= tol_w:
+                            score += 1
+                    if score > best_score:
+                        best_score, ba, bb, bc = score, ha, hb, hc
+                if best_score < 3:
+                    break
+                s = np.zeros(N_SUMS)
+                for _refine in range(2):  # inliers of the hypothesis, then of the LS plane
+                    s[:] = 0.0
+                    for j in range(k):
+                        q = idx[j]
+                        if abs(ba * fx[q] + bb * fy[q] + bc - fw[q]) <= tol_w:
+                            x, y, w = fx[q], fy[q], fw[q]
+                            s[0] += 1.0
+                            s[1] += x
+                            s[2] += y
+                            s[3] += w
+                            s[4] += x * x
+                            s[5] += x * y
+                            s[6] += y * y
+                            s[7] += x * w
+                            s[8] += y * w
+                            s[9] += w * w
+                    la, lb, lc, ok = solve_sums(s)
+                    if not ok:
+                        break
+                    ba, bb, bc = la, lb, lc
+                if s[0] < min_points:
+                    break
+                centroid = np.zeros(3)
+                count = 0
+                for j in range(k):
+                    q = idx[j]
+                    if abs(ba * fx[q] + bb * fy[q] + bc - fw[q]) <= tol_w:
+                        avail[q] = False
+                        pixel_voxel[pix_r[q], pix_c[q]] = n_vox
+                        centroid += px[q]
+                        count += 1
+                if count < min_points:
+                    break
+                vox_centroid[n_vox] = centroid / count
+                vox_sums[n_vox] = s
+                vox_abc[n_vox, 0], vox_abc[n_vox, 1], vox_abc[n_vox, 2] = ba, bb, bc
+                vox_stick[n_vox] = True
+                vox_cell[n_vox] = cell_id
+                n_vox += 1
+    return (vox_cell[:n_vox], vox_sums[:n_vox], vox_centroid[:n_vox], vox_abc[:n_vox],
+            vox_stick[:n_vox], pixel_voxel)
+
+
+@_jit
+def stick_ball_votes(
+    voter: NDArray[np.int64], receiver: NDArray[np.int64], centroids: NDArray[np.float64],
+    normals: NDArray[np.float64], weights: NDArray[np.float64], is_stick: NDArray[np.bool_],
+    sigmas: NDArray[np.float64], curvature_weight: float, self_weight: float,
+) -> NDArray[np.float64]:
+    """Summed tensors (V, 6: xx, xy, xz, yy, yz, zz) of one tensor-voting pass.
+
+    The stick field and the ball field exactly as in ``tensor_voting.py``'s docstring.
+    """
+    n_vox = centroids.shape[0]
+    total = np.zeros((n_vox, 6))
+    max_angle = math.pi / 4
+    for i in range(n_vox):
+        if is_stick[i]:
+            w = self_weight * weights[i]
+            nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+            total[i, 0] += w * nx * nx
+            total[i, 1] += w * nx * ny
+            total[i, 2] += w * nx * nz
+            total[i, 3] += w * ny * ny
+            total[i, 4] += w * ny * nz
+            total[i, 5] += w * nz * nz
+    for e in range(voter.shape[0]):
+        o, p = voter[e], receiver[e]
+        vx = centroids[p, 0] - centroids[o, 0]
+        vy = centroids[p, 1] - centroids[o, 1]
+        vz = centroids[p, 2] - centroids[o, 2]
+        length = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if length < 1e-9:
+            continue
+        sigma = sigmas[o]
+        weight = weights[o]
+        if is_stick[o]:
+            nx, ny, nz = normals[o, 0], normals[o, 1], normals[o, 2]
+            cos_vn = (vx * nx + vy * ny + vz * nz) / length
+            sin_t = min(abs(cos_vn), 1.0)
+            theta = math.asin(sin_t)
+            if theta > max_angle:
+                continue
+            arc = theta * length / sin_t if theta > 1e-6 else length
+            kappa = 2.0 * sin_t / length
+            c = curvature_weight * sigma**4
+            strength = weight * math.exp(-(arc * arc + c * kappa * kappa) / (sigma * sigma))
+            dot = vx * nx + vy * ny + vz * nz
+            tx, ty, tz = vx - dot * nx, vy - dot * ny, vz - dot * nz
+            tn = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if tn > 1e-12:
+                tx, ty, tz = tx / tn, ty / tn, tz / tn
+            sign = 1.0 if cos_vn >= 0 else -1.0
+            c2, s2 = math.cos(2 * theta), math.sin(2 * theta) * sign
+            qx, qy, qz = c2 * nx - s2 * tx, c2 * ny - s2 * ty, c2 * nz - s2 * tz
+            total[p, 0] += strength * qx * qx
+            total[p, 1] += strength * qx * qy
+            total[p, 2] += strength * qx * qz
+            total[p, 3] += strength * qy * qy
+            total[p, 4] += strength * qy * qz
+            total[p, 5] += strength * qz * qz
+        else:
+            strength = weight * math.exp(-(length * length) / (sigma * sigma))
+            ux, uy, uz = vx / length, vy / length, vz / length
+            total[p, 0] += strength * (1.0 - ux * ux)
+            total[p, 1] -= strength * ux * uy
+            total[p, 2] -= strength * ux * uz
+            total[p, 3] += strength * (1.0 - uy * uy)
+            total[p, 4] -= strength * uy * uz
+            total[p, 5] += strength * (1.0 - uz * uz)
+    return total
+
+
+@_jit
+def assign_points(
+    pts: NDArray[np.float32], cell: int, cols: int, rows: int, cand: NDArray[np.int64],
+    plane_abc: NDArray[np.float64], tol_w: float, tol_max_m: float,
+) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+    """Each point joins the nearest candidate plane of its cell, in inverse depth.
+
+    Returns the (H, W) plane of each pixel (-1 none) and the (P, 10) sums of each plane's points.
+    """
+    height, width = pts.shape[0], pts.shape[1]
+    n_planes = plane_abc.shape[0]
+    out = np.full((height, width), -1, dtype=np.int32)
+    sums = np.zeros((n_planes, N_SUMS))
+    n_cand = cand.shape[1]
+    for r in range(height):
+        cr = min(r // cell, rows - 1)
+        for c in range(width):
+            z = pts[r, c, 2]
+            if not (z > 0 and math.isfinite(z)):
+                continue
+            x, y, w = pts[r, c, 0] / z, pts[r, c, 1] / z, 1.0 / z
+            if not (math.isfinite(x) and math.isfinite(y)):
+                continue
+            cell_id = cr * cols + min(c // cell, cols - 1)
+            tol = min(tol_w, tol_max_m * w * w)
+            best, best_d = -1, tol
+            for k in range(n_cand):
+                pid = cand[cell_id, k]
+                if pid < 0:
+                    break
+                d = abs(plane_abc[pid, 0] * x + plane_abc[pid, 1] * y + plane_abc[pid, 2] - w)
+                if d <= best_d:
+                    best, best_d = pid, d
+            if best >= 0:
+                out[r, c] = best
+                s = sums[best]
+                s[0] += 1.0
+                s[1] += x
+                s[2] += y
+                s[3] += w
+                s[4] += x * x
+                s[5] += x * y
+                s[6] += y * y
+                s[7] += x * w
+                s[8] += y * w
+                s[9] += w * w
+    return out, sums
+
+
+@_jit
+def _find(parent: NDArray[np.int64], i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@_jit
+def label_segments(plane_img: NDArray[np.int32], min_pixels: int) -> tuple[NDArray[np.int32],
+                                                                           NDArray[np.int64]]:
+    """8-connected segments of equal plane id; segments under ``min_pixels`` are dropped.
+
+    Returns the (H, W) segment id (-1 none, contiguous from 0) and each segment's plane id.
+    """
+    height, width = plane_img.shape
+    n = height * width
+    parent = np.arange(n)
+    for r in range(height):
+        for c in range(width):
+            pid = plane_img[r, c]
+            if pid < 0:
+                continue
+            i = r * width + c
+            # Previous neighbours in raster order: left, up-left, up, up-right.
+            if c > 0 and plane_img[r, c - 1] == pid:
+                a, b = _find(parent, i), _find(parent, i - 1)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+            if r > 0:
+                for dc in (-1, 0, 1):
+                    cc = c + dc
+                    if 0 <= cc < width and plane_img[r - 1, cc] == pid:
+                        a, b = _find(parent, i), _find(parent, (r - 1) * width + cc)
+                        if a != b:
+                            parent[max(a, b)] = min(a, b)
+    size = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        if plane_img.flat[i] >= 0:
+            size[_find(parent, i)] += 1
+    new_id = np.full(n, -1, dtype=np.int64)
+    seg_plane = np.empty(n, dtype=np.int64)
+    n_seg = 0
+    out = np.full((height, width), -1, dtype=np.int32)
+    for i in range(n):
+        if plane_img.flat[i] < 0:
+            continue
+        root = _find(parent, i)
+        if size[root] < min_pixels:
+            continue
+        if new_id[root] < 0:
+            new_id[root] = n_seg
+            seg_plane[n_seg] = plane_img.flat[i]
+            n_seg += 1
+        out.flat[i] = new_id[root]
+    return out, seg_plane[:n_seg]
+
+
+@_jit
+def segment_stats(
+    pts: NDArray[np.float32], seg_img: NDArray[np.int32], n_seg: int,
+    rotation: NDArray[np.float64], camera_height_m: float, fx: float,
+    seg_normals: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+           NDArray[np.float64]]:
+    """Per segment: sums (n, 10), body-frame min and max (n, 3), area (n,) m², mean (n, 3)."""
+    sums = np.zeros((n_seg, N_SUMS))
+    mean = np.zeros((n_seg, 3))
+    mins = np.full((n_seg, 3), np.inf)
+    maxs = np.full((n_seg, 3), -np.inf)
+    area = np.zeros(n_seg)
+    height, width = seg_img.shape
+    for r in range(height):
+        for c in range(width):
+            sid = seg_img[r, c]
+            if sid < 0:
+                continue
+            px, py, pz = pts[r, c, 0], pts[r, c, 1], pts[r, c, 2]
+            x, y, w = px / pz, py / pz, 1.0 / pz
+            s = sums[sid]
+            s[0] += 1.0
+            s[1] += x
+            s[2] += y
+            s[3] += w
+            s[4] += x * x
+            s[5] += x * y
+            s[6] += y * y
+            s[7] += x * w
+            s[8] += y * w
+            s[9] += w * w
+            mean[sid, 0] += px
+            mean[sid, 1] += py
+            mean[sid, 2] += pz
+            for k in range(3):
+                v = rotation[k, 0] * px + rotation[k, 1] * py + rotation[k, 2] * pz
+                if k == 1:
+                    v += camera_height_m
+                mins[sid, k] = min(mins[sid, k], v)
+                maxs[sid, k] = max(maxs[sid, k], v)
+            norm = math.sqrt(px * px + py * py + pz * pz)
+            cos_inc = abs(px * seg_normals[sid, 0] + py * seg_normals[sid, 1]
+                          + pz * seg_normals[sid, 2]) / norm
+            area[sid] += pz * pz / (fx * fx * max(cos_inc, 0.1))
+    for i in range(n_seg):
+        if sums[i, 0] > 0:
+            mean[i] /= sums[i, 0]
+    return sums, mins, maxs, area, mean

@@ -1,0 +1,560 @@
+"""The planar step detector: an organized cloud in, a piecewise planar model out.
+
+1. RANSAC + SVD plane fits in cells of the organized cloud, up to two per cell
+   (:mod:`wearaid.planes.voxels`).
+2. Tensor voting among the voxel centroids (:mod:`wearaid.planes.tensor_voting`); skipped by
+   the ``ransac`` method, the seed's baseline.
+3. The up vector: the IMU's, or estimated from the data (the dominant horizontal plane), then
+   refined by mean shift over the nearly-level voxel normals (which also removes IMU noise).
+4. Hough voting on the angle to up (horizontal / vertical / other), then on offset within each
+   orientation (height for horizontal voxels; azimuth, then offset along the horizontal normal
+   for vertical ones), each voxel voting with a Gaussian as wide as its depth-dependent noise.
+5. Every point of the cloud joins the nearest plane among those of its cell and the eight
+   around it, within a depth-dependent distance; the planes are refitted from their points
+   and split into connected image segments. This per-point step is what the seed lacked: a
+   voxel straddling a step's edge no longer drags all its points to one class.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_OTHER, LABEL_VERTICAL
+from wearaid.errors import DataError
+from wearaid.planes import _kernels
+from wearaid.planes.config import ClusterConfig, PlanesConfig
+from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch
+from wearaid.planes.tensor_voting import tensor_vote
+from wearaid.planes.voxels import VoxelFits, cell_size_px, fit_voxels, plane_from_abc, solve_sums
+
+#: Plane classes, the same codes as the per-pixel labels.
+HORIZONTAL, VERTICAL, OTHER = LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_OTHER
+
+
+@dataclass(frozen=True)
+class Plane:
+    """One connected planar segment.
+
+    Attributes
+    ----------
+    id : index of this plane in ``PlanarModel.planes`` and value in ``PlanarModel.plane_ids``
+    normal : (3,) float64, unit normal in the camera frame, facing the camera
+    offset : d of the plane ``normal · x + d = 0`` (camera frame, metres)
+    cls : HORIZONTAL, VERTICAL or OTHER
+    n_points : points assigned to it
+    centroid_body : (3,) float64, mean point in the body frame
+    extent_min_body, extent_max_body : (3,) float64, bounding box of its points in the body frame
+    area_m2 : surface area covered by its points
+    height_m : height of its centroid above the ground plane (body y)
+    tilt_deg : angle between its normal and up
+    """
+
+    id: int
+    normal: NDArray[np.float64]
+    offset: float
+    cls: int
+    n_points: int
+    centroid_body: NDArray[np.float64]
+    extent_min_body: NDArray[np.float64]
+    extent_max_body: NDArray[np.float64]
+    area_m2: float
+    height_m: float
+    tilt_deg: float
+
+
+@dataclass(frozen=True)
+class PlanarModel:
+    """The piecewise planar model of one frame.
+
+    Attributes
+    ----------
+    planes : the connected planar segments
+    plane_ids : (H, W) int32, plane of each pixel, -1 where none
+    labels : (H, W) uint8, class of each pixel (LABEL_* of wearaid.capture.base)
+    up : (3,) float64, the up vector used, camera frame
+    up_source : "imu" or "estimated"
+    camera_height_m : height of the camera above the ground plane (nan if none was found)
+    ground_id : id of the ground plane, or -1
+    body_rotation : (3, 3) float64, rows = body axes in the camera frame
+    timings_ms : normals, tensor_voting, clustering
+    """
+
+    planes: list[Plane]
+    plane_ids: NDArray[np.int32]
+    labels: NDArray[np.uint8]
+    up: NDArray[np.float64]
+    up_source: str
+    camera_height_m: float
+    ground_id: int
+    body_rotation: NDArray[np.float64]
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    def mask(self, plane_id: int) -> NDArray[np.bool_]:
+        """(H, W) bool inlier mask of one plane."""
+        return np.asarray(self.plane_ids == plane_id, dtype=bool)
+
+
+# ----------------------------------------------------------------------------- up vector
+
+
+def _mean_shift_up(
+    up: NDArray[np.float64], normals: NDArray[np.float64], weights: NDArray[np.float64],
+    radii_deg: tuple[float, ...],
+) -> NDArray[np.float64]:
+    """Move ``up`` to the weighted mean of the normals within each radius in turn."""
+    for radius in radii_deg:
+        for _ in range(3):
+            cosang = normals @ up
+            near = np.abs(cosang) >= np.cos(np.radians(radius))
+            if not np.any(near):
+                break
+            signed = normals[near] * np.sign(cosang[near])[:, None]
+            mean = (signed * weights[near, None]).sum(axis=0)
+            norm = np.linalg.norm(mean)
+            if norm < 1e-9:
+                break
+            up = mean / norm
+    return up
+
+
+def estimate_up(
+    normals: NDArray[np.float64], weights: NDArray[np.float64], prior: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The normal of the dominant roughly-level surface, from a prior within about 35 degrees."""
+    return _mean_shift_up(prior, normals, weights, (35.0, 20.0, 10.0))
+
+
+# ----------------------------------------------------------------------------- Hough on offset
+
+
+def _offset_peaks(
+    values: NDArray[np.float64], sigmas: NDArray[np.float64], weights: NDArray[np.float64],
+    cfg: ClusterConfig, min_weight: float,
+) -> NDArray[np.float64]:
+    """Modes of the Gaussian-kernel vote density of ``values`` (Hough on offset)."""
+    if len(values) == 0:
+        return np.zeros(0)
+    lo, hi = values.min() - 3 * sigmas.max(), values.max() + 3 * sigmas.max()
+    grid = np.arange(lo, hi + cfg.offset_bin_m, cfg.offset_bin_m)
+    if len(grid) > 4000:  # a pathological spread: coarsen rather than blow up
+        grid = np.linspace(lo, hi, 4000)
+    z = (grid[None, :] - values[:, None]) / sigmas[:, None]
+    # Normalised kernels: a precise voxel votes a sharp, tall peak; a noisy far one a low bump.
+    density = ((weights / sigmas)[:, None] * np.exp(-0.5 * z * z)).sum(axis=0)
+    # Local maxima, strongest first, suppressed within the minimum plane separation.
+    is_max = np.r_[False, (density[1:-1] >= density[:-2]) & (density[1:-1] > density[2:]), False]
+    cand = np.flatnonzero(is_max)
+    cand = cand[np.argsort(-density[cand])]
+    peaks: list[float] = []
+    for idx in cand:
+        pos = grid[idx]
+        if all(abs(pos - p) >= cfg.min_plane_separation_m for p in peaks):
+            # The mass a peak collects: the votes within one separation of it.
+            near = np.abs(values - pos) <= np.maximum(2.5 * sigmas, cfg.min_plane_separation_m)
+            if weights[near].sum() >= min_weight:
+                peaks.append(float(pos))
+    return np.array(sorted(peaks))
+
+
+def _assign_to_peaks(
+    values: NDArray[np.float64], sigmas: NDArray[np.float64], peaks: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    """Index of the nearest peak within 2.5 sigma for each value, -1 where none."""
+    if len(peaks) == 0:
+        return np.full(len(values), -1, dtype=np.int64)
+    dist = np.abs(values[:, None] - peaks[None, :])
+    best = np.argmin(dist, axis=1)
+    ok = dist[np.arange(len(values)), best] <= 2.5 * sigmas
+    return np.where(ok, best, -1).astype(np.int64)
+
+
+def _azimuth_peaks(
+    azimuth_deg: NDArray[np.float64], weights: NDArray[np.float64], cfg: ClusterConfig,
+    min_weight: float,
+) -> NDArray[np.float64]:
+    """Peaks of the circular (period 180 deg) histogram of vertical normals' azimuths."""
+    n_bins = max(1, round(180.0 / cfg.azimuth_bin_deg))
+    hist = np.bincount(
+        (azimuth_deg / 180.0 * n_bins).astype(np.int64) % n_bins, weights=weights,
+        minlength=n_bins,
+    )
+    kernel = np.array([0.25, 0.5, 1.0, 0.5, 0.25])
+    padded = np.concatenate([hist[-2:], hist, hist[:2]])
+    smooth = np.convolve(padded, kernel, mode="same")[2:-2]
+    order = np.argsort(-smooth)
+    peaks: list[float] = []
+    for idx in order:
+        if smooth[idx] <= 0:
+            break
+        pos = (idx + 0.5) * 180.0 / n_bins
+        if all(_axis_diff(pos, p) >= cfg.azimuth_window_deg for p in peaks):
+            near = _axis_diff(azimuth_deg, pos) <= cfg.azimuth_window_deg
+            if weights[near].sum() >= min_weight:
+                peaks.append(pos)
+    return np.array(peaks)
+
+
+def _axis_diff(a: NDArray[np.float64] | float, b: float) -> NDArray[np.float64]:
+    d = np.abs(np.asarray(a) - b) % 180.0
+    return np.minimum(d, 180.0 - d)
+
+
+# ----------------------------------------------------------------------------- clustering
+
+
+@dataclass(frozen=True)
+class _VoxelClusters:
+    cls: NDArray[np.int64]  # (V,) class per voxel (LABEL_*; LABEL_NONE for unknown)
+    plane: NDArray[np.int64]  # (V,) plane cluster per voxel, -1 none
+    n_planes: int
+    angle_peaks: NDArray[np.float64]  # the orientation clusters, degrees from level
+
+
+def _angle_to_up(normals: NDArray[np.float64], up: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angle in degrees between each normal's axis and up, in [0, 90]."""
+    angle: NDArray[np.float64] = np.degrees(np.arccos(np.clip(np.abs(normals @ up), 0.0, 1.0)))
+    return angle
+
+
+def _angle_peaks(
+    angle_deg: NDArray[np.float64], weights: NDArray[np.float64], cfg: ClusterConfig
+) -> NDArray[np.float64]:
+    """Hough voting on the angle to up: the orientation clusters' angles, ascending.
+
+    The level and upright peaks are looked for near 0 and 90 degrees; a third, tilted cluster
+    (a steep ramp, a sloped roof) is kept only where it gathers a real share of the votes.
+    """
+    n_bins = max(1, round(90.0 / cfg.angle_bin_deg))
+    hist = np.bincount(np.minimum((angle_deg / 90.0 * n_bins).astype(np.int64), n_bins - 1),
+                       weights=weights, minlength=n_bins)
+    width = max(1.0, 2.0 / cfg.angle_bin_deg)
+    taps = np.arange(-3 * int(width), 3 * int(width) + 1)
+    kernel = np.exp(-0.5 * (taps / width) ** 2)
+    # Reflect at 0 and 90 degrees: the angle of an axis folds there.
+    pad = len(taps) // 2
+    padded = np.concatenate([hist[pad:0:-1], hist, hist[-2 : -pad - 2 : -1]])
+    smooth = np.convolve(padded, kernel, mode="same")[pad : pad + n_bins]
+    centres = (np.arange(n_bins) + 0.5) * 90.0 / n_bins
+    total = float(weights.sum())
+    peaks: list[float] = []
+    level = centres <= cfg.horizontal_max_deg
+    upright = centres >= cfg.vertical_min_deg
+    for zone in (level, upright):
+        if np.any(zone) and smooth[zone].max() > 0:
+            peaks.append(float(centres[zone][np.argmax(smooth[zone])]))
+    tilted = ~level & ~upright
+    if np.any(tilted):
+        idx = int(np.argmax(np.where(tilted, smooth, -1.0)))
+        is_local_max = smooth[idx] >= smooth[max(idx - 1, 0)] and smooth[idx] >= smooth[
+            min(idx + 1, n_bins - 1)]
+        near = np.abs(angle_deg - centres[idx]) <= cfg.azimuth_window_deg
+        if is_local_max and total > 0 and weights[near].sum() >= cfg.tilted_min_share * total:
+            peaks.append(float(centres[idx]))
+    return np.array(sorted(peaks))
+
+
+def _class_by_peaks(
+    angle_deg: NDArray[np.float64], peaks: NDArray[np.float64], cfg: ClusterConfig
+) -> NDArray[np.int64]:
+    """Each angle joins its nearest orientation cluster; the cluster's angle gives the class."""
+    if len(peaks) == 0:
+        return np.where(angle_deg <= cfg.horizontal_max_deg, HORIZONTAL,
+                        np.where(angle_deg >= cfg.vertical_min_deg, VERTICAL, OTHER))
+    nearest = peaks[np.argmin(np.abs(angle_deg[:, None] - peaks[None, :]), axis=1)]
+    return np.where(nearest <= cfg.horizontal_max_deg, HORIZONTAL,
+                    np.where(nearest >= cfg.vertical_min_deg, VERTICAL, OTHER))
+
+
+def _cluster_voxels(
+    fits: VoxelFits, normals: NDArray[np.float64], usable: NDArray[np.bool_],
+    up: NDArray[np.float64], cfg: ClusterConfig,
+) -> _VoxelClusters:
+    n_vox = len(fits.counts)
+    angle = _angle_to_up(normals, up)
+    weight = fits.counts.astype(np.float64)
+    angle_peaks = _angle_peaks(angle[usable], weight[usable], cfg)
+    cls = np.full(n_vox, LABEL_NONE, dtype=np.int64)
+    cls[usable] = _class_by_peaks(angle[usable], angle_peaks, cfg)
+    horiz = cls == HORIZONTAL
+    vert = cls == VERTICAL
+    depth = np.maximum(fits.centroids[:, 2], 0.1)
+    fit_sigma = fits.residual_m / np.sqrt(np.maximum(fits.counts, 1))
+    sigma = np.minimum(np.hypot(fit_sigma, cfg.offset_sigma_m * depth**2), cfg.offset_sigma_max_m)
+    min_w = float(cfg.min_plane_points)
+    plane = np.full(n_vox, -1, dtype=np.int64)
+    n_planes = 0
+
+    h_idx = np.flatnonzero(horiz)
+    heights = fits.centroids[h_idx] @ up
+    peaks = _offset_peaks(heights, sigma[h_idx], weight[h_idx], cfg, min_w)
+    which = _assign_to_peaks(heights, sigma[h_idx], peaks)
+    plane[h_idx[which >= 0]] = which[which >= 0]
+    n_planes += len(peaks)
+
+    v_idx = np.flatnonzero(vert)
+    if len(v_idx):
+        e1 = np.cross(up, [1.0, 0.0, 0.0])
+        if np.linalg.norm(e1) < 1e-6:
+            e1 = np.cross(up, [0.0, 0.0, 1.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(up, e1)
+        nv = normals[v_idx]
+        az = np.degrees(np.arctan2(nv @ e2, nv @ e1)) % 180.0
+        az_peaks = _azimuth_peaks(az, weight[v_idx], cfg, min_w)
+        for pos in az_peaks:
+            members = v_idx[_axis_diff(az, pos) <= cfg.azimuth_window_deg]
+            members = members[plane[members] < 0]
+            if len(members) == 0:
+                continue
+            direction = np.cos(np.radians(pos)) * e1 + np.sin(np.radians(pos)) * e2
+            offs = fits.centroids[members] @ direction
+            o_peaks = _offset_peaks(offs, sigma[members], weight[members], cfg, min_w)
+            o_which = _assign_to_peaks(offs, sigma[members], o_peaks)
+            plane[members[o_which >= 0]] = n_planes + o_which[o_which >= 0]
+            n_planes += len(o_peaks)
+    return _VoxelClusters(cls=cls, plane=plane, n_planes=n_planes, angle_peaks=angle_peaks)
+
+
+def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int) -> (
+    NDArray[np.int64]
+):
+    """(C, n_cand) distinct plane ids of each cell's voxels and its 8 neighbours', -1 padded.
+
+    The cell's own planes come first, then its neighbours' in a fixed order.
+    """
+    rows, cols = fits.rows, fits.cols
+    n_cells = rows * cols
+    per_cell = np.full((n_cells, 3), -1, dtype=np.int64)
+    has = vox_plane >= 0
+    cells, planes = fits.cell_of[has], vox_plane[has]
+    order = np.argsort(cells, kind="stable")
+    cells, planes = cells[order], planes[order]
+    first = np.searchsorted(cells, cells, side="left")
+    slot = np.arange(len(cells)) - first
+    ok = slot < 3
+    per_cell[cells[ok], slot[ok]] = planes[ok]
+    table = per_cell.reshape(rows, cols, 3)
+    padded = np.pad(table, ((1, 1), (1, 1), (0, 0)), constant_values=-1)
+    shifts = [(0, 0)] + [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+    gathered = np.concatenate(
+        [padded[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols] for dr, dc in shifts], axis=2
+    ).reshape(n_cells, -1)
+    big = np.iinfo(np.int64).max
+    ids = np.where(gathered >= 0, gathered, big)
+    order2 = np.argsort(ids, axis=1, kind="stable")
+    sorted_ids = np.take_along_axis(ids, order2, axis=1)
+    is_first = np.ones_like(sorted_ids, dtype=bool)
+    is_first[:, 1:] = sorted_ids[:, 1:] != sorted_ids[:, :-1]
+    is_first &= sorted_ids != big
+    position = np.where(is_first, order2, big)
+    rank = np.argsort(position, axis=1, kind="stable")[:, :n_cand]
+    cand = np.take_along_axis(sorted_ids, rank, axis=1)
+    valid = np.take_along_axis(position, rank, axis=1) != big
+    return np.ascontiguousarray(np.where(valid, cand, -1))
+
+
+def _refined_up(
+    up: NDArray[np.float64], plane_normals: NDArray[np.float64], plane_counts: NDArray[np.int64],
+    cfg: ClusterConfig,
+) -> NDArray[np.float64]:
+    """Up from the large, nearly level planes' global fits (ground-plane refinement).
+
+    A plane fitted through thousands of points spanning metres is a far better level than any
+    patch normal; their count-weighted mean replaces ``up`` when within the allowed correction.
+    """
+    if not len(plane_normals):
+        return up
+    cos = plane_normals @ up
+    near = (np.abs(cos) >= np.cos(np.radians(cfg.up_correction_max_deg))) & (
+        plane_counts >= cfg.up_min_plane_points
+    )
+    if not np.any(near):
+        return up
+    mean = (plane_normals[near] * (np.sign(cos[near]) * plane_counts[near])[:, None]).sum(axis=0)
+    norm = float(np.linalg.norm(mean))
+    return up if norm < 1e-9 else mean / norm
+
+
+def detect_planes(
+    points: NDArray[np.float32],
+    config: PlanesConfig,
+    up: NDArray[np.float64] | None = None,
+    *,
+    K: NDArray[np.float64] | None = None,
+    expected_camera_height_m: float = 1.6,
+) -> PlanarModel:
+    """Build the piecewise planar model of an organized cloud.
+
+    Parameters
+    ----------
+    points : (H, W, 3) float32, camera frame, metres, NaN where unknown
+    config : the planes settings (``config.method`` selects ransac or tensor_voting)
+    up : (3,) float64 gravity-up in the camera frame from an IMU, or None to estimate it
+    K : (3, 3) intrinsics (None: the focal length is recovered from the points)
+    expected_camera_height_m : prior camera height, to recognise the ground plane
+
+    Returns
+    -------
+    PlanarModel
+    """
+    if not isinstance(points, np.ndarray) or points.ndim != 3 or points.shape[2] != 3:
+        raise DataError(
+            f"points: expected an (H, W, 3) array, got shape {getattr(points, 'shape', None)}"
+        )
+    points = np.ascontiguousarray(points, dtype=np.float32)
+    height, width = points.shape[:2]
+    cfg = config.clustering
+    t0 = time.perf_counter()
+    labels = np.zeros((height, width), dtype=np.uint8)
+    prior_up = unit(up, "up") if up is not None else up_from_pitch(config.prior_pitch_deg)
+    cell = cell_size_px(width, config.voxels)
+    if height < cell or width < cell:
+        raise DataError(f"points: a {width}x{height} cloud is smaller than one {cell} px cell")
+    fx = float(K[0, 0]) if K is not None else _focal_from_points(points)
+    fits = fit_voxels(points, cell, config.voxels)
+    t1 = time.perf_counter()
+    empty_timings = {"normals": (t1 - t0) * 1e3, "tensor_voting": 0.0, "clustering": 0.0}
+    if len(fits.counts) == 0:
+        return PlanarModel([], np.full((height, width), -1, dtype=np.int32), labels, prior_up,
+                           "imu" if up is not None else "prior", float("nan"), -1,
+                           body_rotation(prior_up), empty_timings)
+    if config.method == "tensor_voting":
+        tv = config.tensor_voting
+        spacing = np.maximum(fits.centroids[:, 2], 0.1) * cell / fx
+        sigmas = np.maximum(tv.sigma_cells * spacing, tv.sigma_min_m)
+        voted = tensor_vote(fits.centroids, fits.normals, fits.counts.astype(np.float64),
+                            fits.is_stick, sigmas, tv)
+        normals = voted.normals
+        usable = ~voted.is_outlier & (fits.counts >= config.voxels.min_points)
+    else:
+        normals = fits.normals
+        usable = fits.is_stick.copy()
+    t2 = time.perf_counter()
+
+    if up is None:
+        up_vec = estimate_up(normals[usable], fits.counts[usable].astype(np.float64), prior_up)
+        source = "estimated"
+    else:
+        up_vec, source = prior_up, "imu"
+
+    clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg)
+
+    # ---- every point joins the nearest candidate plane of its cell's neighbourhood
+    n_planes = clusters.n_planes
+    if n_planes:
+        plane_sums = np.zeros((n_planes, fits.sums.shape[1]))
+        has = clusters.plane >= 0
+        np.add.at(plane_sums, clusters.plane[has], fits.sums[has])
+        abc, _ = solve_sums(plane_sums)
+        cand = _cell_candidates(fits, clusters.plane, cfg.candidates)
+        point_plane = np.full((height, width), -1, dtype=np.int32)
+        for _ in range(2):  # assign, refit from the assigned points, assign again
+            point_plane, sums = _kernels.assign_points(
+                points, cell, fits.cols, fits.rows, cand, np.ascontiguousarray(abc),
+                cfg.point_inlier_m, cfg.point_inlier_max_m,
+            )
+            new_abc, ok = solve_sums(sums)
+            abc[ok] = new_abc[ok]
+        p_n, _ = plane_from_abc(abc)
+        p_count = sums[:, 0].astype(np.int64)
+        up_vec = _refined_up(up_vec, p_n, p_count, cfg)
+        if up_vec @ prior_up < 0:
+            up_vec = -up_vec
+        plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
+    else:
+        point_plane = np.full((height, width), -1, dtype=np.int32)
+        plane_cls = np.zeros(0, dtype=np.int64)
+
+    # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
+    vox_cls = clusters.cls
+    cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.int64)
+    order = np.argsort(fits.counts)  # larger voxels written last win
+    cell_cls[fits.cell_of[order]] = vox_cls[order]
+    rr = np.minimum(np.arange(height) // cell, fits.rows - 1)
+    cc = np.minimum(np.arange(width) // cell, fits.cols - 1)
+    pixel_cell = rr[:, None] * fits.cols + cc[None, :]
+    valid = np.isfinite(points).all(axis=2) & (points[..., 2] > 0)
+    fallback = np.where(fits.pixel_voxel >= 0, vox_cls[np.maximum(fits.pixel_voxel, 0)],
+                        cell_cls[pixel_cell])
+    on_plane = point_plane >= 0
+    labels = np.where(on_plane, plane_cls[np.maximum(point_plane, 0)] if n_planes else 0,
+                      fallback)
+    labels = np.where(valid, labels, LABEL_NONE).astype(np.uint8)
+
+    # ---- connected segments and their geometry
+    seg_img, seg_plane = _kernels.label_segments(point_plane, cfg.min_plane_points)
+    n_seg = len(seg_plane)
+    rotation = body_rotation(up_vec)
+    planes: list[Plane] = []
+    ground_id, cam_height = -1, float("nan")
+    if n_seg:
+        seg_normals_guess = p_n[seg_plane]
+        sums, mins, maxs, area, mean = _kernels.segment_stats(
+            points, seg_img, n_seg, rotation, 0.0, fx, np.ascontiguousarray(seg_normals_guess)
+        )
+        s_abc, ok = solve_sums(sums)
+        s_abc[~ok] = abc[seg_plane[~ok]]
+        s_n, s_d = plane_from_abc(s_abc)
+        s_tilt = _angle_to_up(s_n, up_vec)
+        s_cls = _class_by_peaks(s_tilt, clusters.angle_peaks, cfg)
+        below = -(mean @ up_vec)  # depth of each segment's centroid below the camera
+        s_count = sums[:, 0].astype(np.int64)
+        horiz = np.flatnonzero(s_cls == HORIZONTAL)
+        if len(horiz):
+            # Ground: the horizontal segment nearest the expected camera height, weighting size.
+            score = np.abs(below[horiz] - expected_camera_height_m) - 0.05 * np.log(
+                s_count[horiz]
+            )
+            ground_id = int(horiz[np.argmin(score)])
+            cam_height = float(below[ground_id])
+        ref_height = cam_height if np.isfinite(cam_height) else expected_camera_height_m
+        mins[:, 1] += ref_height
+        maxs[:, 1] += ref_height
+        centroid_body = to_body(mean, rotation, ref_height)
+        for i in range(n_seg):
+            planes.append(
+                Plane(
+                    id=i,
+                    normal=s_n[i],
+                    offset=float(s_d[i]),
+                    cls=int(s_cls[i]),
+                    n_points=int(s_count[i]),
+                    centroid_body=centroid_body[i],
+                    extent_min_body=mins[i],
+                    extent_max_body=maxs[i],
+                    area_m2=float(area[i]),
+                    height_m=float(centroid_body[i, 1]),
+                    tilt_deg=float(s_tilt[i]),
+                )
+            )
+    t3 = time.perf_counter()
+    return PlanarModel(
+        planes=planes,
+        plane_ids=seg_img,
+        labels=labels,
+        up=up_vec,
+        up_source=source,
+        camera_height_m=cam_height,
+        ground_id=ground_id,
+        body_rotation=rotation,
+        timings_ms={
+            "normals": (t1 - t0) * 1e3,
+            "tensor_voting": (t2 - t1) * 1e3,
+            "clustering": (t3 - t2) * 1e3,
+        },
+    )
+
+
+def _focal_from_points(points: NDArray[np.float32]) -> float:
+    """The focal length in pixels implied by an organized cloud (x = (u - cx) z / f)."""
+    valid = np.isfinite(points).all(axis=2) & (points[..., 2] > 0)
+    v, u = np.nonzero(valid)
+    if len(u) < 2:
+        return 1.0
+    x_over_z = points[v, u, 0] / points[v, u, 2]
+    slope = np.polyfit(u.astype(np.float64), x_over_z.astype(np.float64), 1)[0]
+    return float(1.0 / slope) if slope > 0 else 1.0
