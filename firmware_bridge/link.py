@@ -48,6 +48,8 @@ from firmware_bridge.protocol import (
 _READ_POLL_S = 0.01
 #: A write that cannot drain for this long means the device is gone.
 _WRITE_TIMEOUT_S = 1.0
+#: Slack for the link thread's own scheduling when a caller waits for a sent request.
+_EXCHANGE_MARGIN_S = 0.5
 
 
 def _close_port(port: serial.Serial) -> None:
@@ -130,7 +132,10 @@ class LinkSettings:
 
     @property
     def request_timeout_s(self) -> float:
-        """The longest a caller waits: its own attempts, plus one heartbeat exchange ahead."""
+        """How long a request may wait in the queue before its caller gives up on it unsent.
+
+        Room for two exchanges ahead of it at their worst (all attempts) and a heartbeat gap.
+        """
         return 2 * (self.retries + 1) * self.ack_timeout_s + self.heartbeat_period_s
 
 
@@ -160,8 +165,23 @@ class LinkStats:
 class _Request:
     message: Message
     done: threading.Event = field(default_factory=threading.Event)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    started: bool = False
+    cancelled: bool = False
     reply: Message | None = None
     error: LinkError | None = None
+
+    def start(self) -> bool:
+        """Claim the request for sending; False if its caller gave up waiting."""
+        with self.lock:
+            self.started = not self.cancelled
+            return self.started
+
+    def cancel(self) -> bool:
+        """Give up on a request not yet sent; False if it is already on the wire."""
+        with self.lock:
+            self.cancelled = not self.started
+            return self.cancelled
 
 
 class _LostError(Exception):
@@ -316,7 +336,12 @@ class BeltLink:
             raise LinkError(f"{self.url}: the belt link is lost ({self.last_error})")
         req = _Request(message)
         self._requests.put(req)
-        if not req.done.wait(self.settings.request_timeout_s + self.settings.ack_timeout_s):
+        if not req.done.wait(self.settings.request_timeout_s) and req.cancel():
+            # Never sent: other requests held the line. It will not be sent late.
+            raise LinkError(f"{self.url}: {message.TYPE.name} not sent in time (link busy)")
+        # On the wire: its exchange ends within the bounded attempts (or the link is lost).
+        exchange_s = (self.settings.retries + 1) * self.settings.ack_timeout_s
+        if not req.done.wait(exchange_s + _EXCHANGE_MARGIN_S):
             raise LinkError(f"{self.url}: no answer to {message.TYPE.name} in time")
         if req.error is not None:
             raise req.error
@@ -389,6 +414,10 @@ class BeltLink:
                     self.stats.losses += 1
                     self.stats.loss_reasons.append(str(exc))
                     self._drop_port(str(exc))
+        except BaseException as exc:
+            # A bug must not leave callers waiting on a link that looks alive.
+            self._drop_port(f"link thread failed: {exc!r}")
+            raise
         finally:
             self._shutdown()
 
@@ -437,7 +466,7 @@ class BeltLink:
             req = self._requests.get(timeout=self.settings.heartbeat_period_s)
         except queue.Empty:
             req = _Request(Heartbeat())
-        if req is None:
+        if req is None or not req.start():
             return
         try:
             req.reply = self._exchange(req.message)
