@@ -142,6 +142,17 @@ class BeltFirmware:
         self.acted = 0
         self.rejected = 0
 
+    def reboot(self) -> None:
+        """Lose all state as a brownout would: motors off, no session, nothing latched."""
+        self._reader.reset()
+        self._drives = [None] * self.motor_count
+        self._session_version = None
+        self._last_valid_s = None
+        self._last_frame = None
+        self._last_reply = b""
+        self._faults = Fault.NONE
+        self._event("reboot: firmware state lost (injected fault)")
+
     # -- inputs ---------------------------------------------------------------------------
 
     def receive(self, data: bytes, now_s: float) -> bytes:
@@ -285,6 +296,8 @@ class Faults:
     corrupt : probability that one bit of an incoming frame is flipped
     delay_s : every answer is sent this late
     disconnect_after_s : close the pty and exit after this long (None: never)
+    reboot_after_s : lose the firmware's state once after this long, keeping the pty (a
+        brownout while USB stays up); None: never
     seed : of the random faults
     """
 
@@ -292,6 +305,7 @@ class Faults:
     corrupt: float = 0.0
     delay_s: float = 0.0
     disconnect_after_s: float | None = None
+    reboot_after_s: float | None = None
     seed: int = 0
 
 
@@ -365,6 +379,7 @@ def run_pty(
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     line = _FaultyLine(faults)
+    reboot_due = faults.reboot_after_s is not None
     pending: list[tuple[float, bytes]] = []
     start = time.monotonic()
     try:
@@ -379,6 +394,9 @@ def run_pty(
             if faults.disconnect_after_s is not None and now - start >= faults.disconnect_after_s:
                 print("disconnect: closing the pty (injected fault)", file=sys.stderr, flush=True)
                 break
+            if reboot_due and now - start >= (faults.reboot_after_s or 0.0):
+                reboot_due = False
+                firmware.reboot()
             wait = _MAX_WAIT_S
             deadline = firmware.next_deadline_s(now)
             if deadline is not None:
@@ -463,6 +481,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="close the pty and exit after S seconds",
     )
+    parser.add_argument(
+        "--reboot-after",
+        type=float,
+        default=None,
+        metavar="S",
+        help="lose the firmware state once after S seconds, keeping the pty (brownout)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random faults")
     parser.add_argument("--quiet", action="store_true", help="no event lines on stderr")
 
@@ -485,6 +510,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         corrupt=args.corrupt,
         delay_s=args.delay_ms * _MS,
         disconnect_after_s=args.disconnect_after,
+        reboot_after_s=args.reboot_after,
         seed=args.seed,
     )
     return run_pty(firmware, faults=faults, link=args.link)

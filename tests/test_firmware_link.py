@@ -231,3 +231,22 @@ def test_disconnect_is_detected_as_lost() -> None:
             link.stop_all()
         (reason,) = link.stats.loss_reasons
     assert any(word in reason for word in ("read failed", "write failed", "no answer")), reason
+
+
+def test_rebooted_firmware_is_greeted_again() -> None:
+    with (
+        spawn_emulator(motors=MOTORS, extra_args=("--reboot-after", "0.5")) as emu,
+        BeltLink.open(emu.port) as link,
+    ):
+        link.set_motors([MotorSetting(6, 80)])
+        # The reboot turns the motor off; the next frame is refused NO_SESSION; HELLO again.
+        assert emu.wait_for(lambda s: s.motors[6] == 0, 3.0, after=2) is not None
+        deadline = time.monotonic() + 3.0
+        while link.stats.connects < 2 and time.monotonic() < deadline:
+            link.wait_for_state(LinkState.CONNECTED, 0.1)
+        assert link.stats.connects == 2
+        assert link.wait_for_state(LinkState.CONNECTED, 2.0)
+        link.set_motors([MotorSetting(6, 81)])
+        assert emu.wait_for(lambda s: s.motors[6] == 81, 2.0) is not None
+        reasons = list(link.stats.loss_reasons)
+    assert len(reasons) == 1 and "NO_SESSION" in reasons[0]
