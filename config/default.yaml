@@ -80,6 +80,10 @@ hazards:
 # `wearaid cues preview --hazard step_down --bearing 30 --distance 1.2 --out /tmp/p.wav` and
 # `wearaid cues demo --out /tmp/demo.wav`. Urgency level i applies within distances_m[i]; the
 # lists are parallel and rate, pitch and level must not fall as the hazard gets nearer.
+# How hazards become sounds (wearaid/cues/config.py documents every key). Tune by ear with
+# `wearaid cues preview --hazard step_down --bearing 30 --distance 1.2 --out /tmp/p.wav` and
+# `wearaid cues demo --out /tmp/demo.wav`. Urgency level i applies within distances_m[i]; the
+# lists are parallel and rate, pitch and level must not fall as the hazard gets nearer.
 cues:
   max_concurrent: 2
   min_confidence: 0.5
@@ -100,6 +104,7 @@ cues:
     words_per_minute: 175
     gain_db: -9.0
     timeout_s: 10.0
+    trim_below_db: -45.0
   profiles:
     step_up:
       earcon:

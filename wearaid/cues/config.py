@@ -266,6 +266,13 @@ class SpeechConfig:
     timeout_s: float = param(
         10.0, help="give up on one phrase after this long", unit="s", min=0.5, max=60.0
     )
+    trim_below_db: float = param(
+        -45.0,
+        help="leading and trailing speech quieter than this re its peak is cut",
+        unit="dB",
+        min=-90.0,
+        max=-10.0,
+    )
 
 
 def _earcon(

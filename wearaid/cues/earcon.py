@@ -197,6 +197,9 @@ def render_phrase(text: str, speech: SpeechConfig, sample_rate_hz: int) -> Speec
     peak = float(np.max(np.abs(pcm))) if pcm.size else 0.0
     if peak <= 0.0:
         return SpeechResult(None, f"cues.speech: {speech.command!r} produced silence for {text!r}")
+    # espeak-ng pads with silence; cut it so the phrase follows its earcon promptly.
+    loud = np.flatnonzero(np.abs(pcm) >= peak * 10.0 ** (speech.trim_below_db / 20.0))
+    pcm = pcm[loud[0] : loud[-1] + 1]
     return SpeechResult(pcm * (10.0 ** (speech.gain_db / 20.0) / peak), None)
 
 
