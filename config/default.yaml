@@ -80,10 +80,6 @@ hazards:
 # `wearaid cues preview --hazard step_down --bearing 30 --distance 1.2 --out /tmp/p.wav` and
 # `wearaid cues demo --out /tmp/demo.wav`. Urgency level i applies within distances_m[i]; the
 # lists are parallel and rate, pitch and level must not fall as the hazard gets nearer.
-# How hazards become sounds (wearaid/cues/config.py documents every key). Tune by ear with
-# `wearaid cues preview --hazard step_down --bearing 30 --distance 1.2 --out /tmp/p.wav` and
-# `wearaid cues demo --out /tmp/demo.wav`. Urgency level i applies within distances_m[i]; the
-# lists are parallel and rate, pitch and level must not fall as the hazard gets nearer.
 cues:
   max_concurrent: 2
   min_confidence: 0.5
