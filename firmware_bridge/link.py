@@ -150,7 +150,7 @@ class FirmwareInfo:
 
 @dataclass
 class LinkStats:
-    """Counters since the link was created."""
+    """Counters since the link was created (updated by the link thread; read, do not write)."""
 
     frames_sent: int = 0
     retransmissions: int = 0
@@ -158,6 +158,7 @@ class LinkStats:
     connects: int = 0
     losses: int = 0
     loss_reasons: list[str] = field(default_factory=list)
+    callback_errors: list[str] = field(default_factory=list)
     state_changes: list[tuple[float, LinkState]] = field(default_factory=list)
 
 
@@ -393,7 +394,10 @@ class BeltLink:
             self.stats.state_changes.append((time.monotonic(), state))
             self._cond.notify_all()
         if self._on_state_change is not None:
-            self._on_state_change(state)
+            try:
+                self._on_state_change(state)
+            except Exception as exc:  # a faulty observer must not take the link down with it
+                self.stats.callback_errors.append(repr(exc))
 
     def _run(self) -> None:
         backoff = self.settings.reconnect_initial_s
