@@ -198,3 +198,28 @@ def test_every_builtin_renders_sane_content(name: str) -> None:
     hazards = {h.type for h in scenario.expect}
     if hazards & {"step_up", "step_down", "stairs_up", "stairs_down", "wall", "obstacle"}:
         assert (frame.labels == LABEL_VERTICAL).sum() > 200
+
+
+def test_painted_edges_are_bright_bands_of_the_same_plane() -> None:
+    sim = dataclasses.replace(SimConfig(), noise=SimNoiseConfig(sensor_sigma=0.0, shadows=False))
+    scenario = _scenario(
+        [
+            {
+                "type": "level",
+                "x": [-3, 3],
+                "z": [3.0, 20],
+                "height_m": -0.15,
+                "texture": "asphalt",
+                "edge_paint_m": 0.2,
+            }
+        ]
+    )
+    frame = render_frame(scenario, 0.0, sim, seed=2)
+    p = _world_points(frame, sim)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    on_ground = (np.abs(y) < 1e-3) & (np.abs(x) < 2.5)
+    band = on_ground & (z > 2.82) & (z < 2.98)
+    before = on_ground & (z > 2.3) & (z < 2.7)
+    assert band.sum() > 100 and before.sum() > 100
+    assert float(frame.left[band].mean()) > 1.5 * float(frame.left[before].mean())
+    assert set(np.unique(frame.planes[band | before]).tolist()) == {0}

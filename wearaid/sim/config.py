@@ -78,6 +78,12 @@ class SimLightConfig:
         min=0.0,
         max=250.0,
     )
+    highlight_grey: float = param(
+        240.0,
+        help="auto-exposure never puts the brightest 1% of the left image above this",
+        min=1.0,
+        max=255.0,
+    )
     sky_zenith: float = param(175.0, help="grey level of the sky overhead", min=0.0, max=255.0)
     sky_horizon: float = param(
         235.0, help="grey level of the sky at the horizon", min=0.0, max=255.0

@@ -8,6 +8,7 @@ the ground is a pit: a hole in the ground whose inner walls face into it.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -62,7 +63,8 @@ class Face:
     label : LABEL_* of the surface
     walkable : whether the walker can stand on it
     holes : rectangles cut out of it
-    plane_id : unique id (set by :func:`build_scene`)
+    plane_id : id of its plane (set by :func:`build_scene`)
+    same_plane_as : the face whose plane this one continues (a painted strip of a tread)
     """
 
     vertices: NDArray[np.float64]
@@ -75,6 +77,7 @@ class Face:
     walkable: bool
     holes: list[Hole] = field(default_factory=list)
     plane_id: int = -1
+    same_plane_as: Face | None = None
 
     @property
     def offset(self) -> float:
@@ -316,6 +319,16 @@ class _Builder:
         self.cylinders: list[Cylinder] = []
         self.casters: list[NDArray[np.float64]] = []
         self.ground_holes: list[Hole] = []
+        far = config.far_m
+        g = self.ground_y
+        self.ground = make_face(
+            np.array([(-far, g, -far), (far, g, -far), (far, g, far), (-far, g, far)]),
+            _UP,
+            scenario.ground.texture,
+            config,
+            walkable=True,
+        )
+        self.ground.holes = self.ground_holes
 
     def add(
         self,
@@ -324,21 +337,75 @@ class _Builder:
         material: str,
         *,
         walkable: bool = False,
+        same_plane_as: Face | None = None,
     ) -> Face:
         face = make_face(verts, toward, material, self.config, walkable=walkable)
+        face.same_plane_as = same_plane_as
         self.faces.append(face)
         return face
+
+    def strip(
+        self,
+        pivot: tuple[float, float],
+        yaw: float,
+        x: tuple[float, float],
+        z: tuple[float, float],
+        *,
+        y: float,
+        material: str,
+        paint: tuple[float, float] | None,
+    ) -> None:
+        """A walkable horizontal rectangle, with a painted band ``paint`` = (z0, z1) inside it."""
+        if paint is None:
+            self.add(_rect(pivot, yaw, x, z=z, y_near=y), _UP, material, walkable=True)
+            return
+        cuts = sorted({z[0], z[1], *paint})
+        base: Face | None = None
+        for za, zb in itertools.pairwise(cuts):
+            if zb - za < 1e-9:
+                continue
+            painted = paint[0] <= za and zb <= paint[1]
+            face = self.add(
+                _rect(pivot, yaw, x, z=(za, zb), y_near=y),
+                _UP,
+                "paint" if painted else material,
+                walkable=True,
+                same_plane_as=base,
+            )
+            base = base or face
 
     def level(self, obj: Level) -> None:
         pivot = ((obj.x[0] + obj.x[1]) / 2.0, obj.z[0])
         yaw = math.radians(obj.yaw_deg)
         side = obj.side_texture or obj.texture
         g, h = self.ground_y, obj.height_m
-        self.add(_rect(pivot, yaw, obj.x, z=obj.z, y_near=h), _UP, obj.texture, walkable=True)
+        w = obj.edge_paint_m
+        raised = h > g
+        top_paint = (obj.z[0], obj.z[0] + w) if w > 0 and raised else None
+        self.strip(pivot, yaw, obj.x, obj.z, y=h, material=obj.texture, paint=top_paint)
         self._sides(pivot, yaw, obj.x, obj.z, y_near_far=(h, h), material=side)
-        if h <= g:
+        if not raised:
             # a pit, or a patch of other material flush with the ground (no coplanar overlap)
             self.ground_holes.append(Hole(pivot, yaw, obj.x, obj.z))
+            if w > 0:
+                self._ground_band(pivot, yaw, obj.x, (obj.z[0] - w, obj.z[0]))
+
+    def _ground_band(
+        self,
+        pivot: tuple[float, float],
+        yaw: float,
+        x: tuple[float, float],
+        z: tuple[float, float],
+    ) -> None:
+        """A painted band on the ground (cut out of it), e.g. before a curb down."""
+        self.ground_holes.append(Hole(pivot, yaw, x, z))
+        self.add(
+            _rect(pivot, yaw, x, z=z, y_near=self.ground_y),
+            _UP,
+            "paint",
+            walkable=True,
+            same_plane_as=self.ground,
+        )
 
     def ramp(self, obj: Ramp) -> None:
         pivot = ((obj.x[0] + obj.x[1]) / 2.0, obj.z[0])
@@ -398,11 +465,14 @@ class _Builder:
             z_next = end if k == n else z_edge + t
             y_low, y_high = base + sign * (k - 1) * obj.riser_m, base + sign * k * obj.riser_m
             y_tread = y_high
-            self.add(
-                _rect(pivot, yaw, obj.x, z=(z_edge, z_next), y_near=y_tread),
-                _UP,
-                obj.texture,
-                walkable=True,
+            nose = obj.nosing_m
+            paint: tuple[float, float] | None = None
+            if nose > 0 and sign > 0:
+                paint = (z_edge, z_edge + nose)  # going up, the edge is the tread's front
+            elif nose > 0 and k < n:
+                paint = (z_next - nose, z_next)  # going down, it is where the tread drops
+            self.strip(
+                pivot, yaw, obj.x, (z_edge, z_next), y=y_tread, material=obj.texture, paint=paint
             )
             riser = _vertical(
                 pivot, yaw, (x0, z_edge), (x1, z_edge), y_a=(min(y_low, y_high), max(y_low, y_high))
@@ -420,6 +490,8 @@ class _Builder:
         self.add(back, d if sign > 0 else -d, side)
         if sign < 0:
             self.ground_holes.append(Hole(pivot, yaw, obj.x, (obj.z_start, end)))
+            if obj.nosing_m > 0:
+                self._ground_band(pivot, yaw, obj.x, (obj.z_start - obj.nosing_m, obj.z_start))
 
     def box(self, obj: Box | Overhang) -> None:
         cx, cz = (obj.min[0] + obj.max[0]) / 2.0, (obj.min[2] + obj.max[2]) / 2.0
@@ -492,17 +564,10 @@ def build_scene(scenario: Scenario, config: SimRenderConfig) -> Scene:
             b.wall(obj)
         elif isinstance(obj, Pole):
             b.pole(obj)
-    far = config.far_m
-    g = scenario.ground.height_m
-    ground = make_face(
-        np.array([(-far, g, -far), (far, g, -far), (far, g, far), (-far, g, far)]),
-        _UP,
-        scenario.ground.texture,
-        config,
-        walkable=True,
-    )
-    ground.holes = list(b.ground_holes)
-    faces = [ground, *b.faces]
+    faces = [b.ground, *b.faces]
     for i, face in enumerate(faces):
         face.plane_id = i
+    for face in faces:
+        if face.same_plane_as is not None:
+            face.plane_id = face.same_plane_as.plane_id
     return Scene(faces=faces, cylinders=b.cylinders, shadow_casters=b.casters)

@@ -40,6 +40,8 @@ _LEAF_TEXEL_M = 0.04
 _CROWN_RIM_FRACTION = 0.15
 #: Surfaces seen this close to edge-on are sampled as if at this cosine (limits blur).
 _MIN_COS_INCIDENCE = 0.05
+#: Auto-exposure keeps this percentile of the left image below sim.light.highlight_grey.
+_HIGHLIGHT_PERCENTILE = 99.0
 #: Offset along a shadow ray that keeps a surface from shadowing itself.
 _SHADOW_EPS_M = 1e-3
 
@@ -126,7 +128,8 @@ class Renderer:
         self.plane = np.full(n_f + n_c, -1, np.int32)
         for i, face in enumerate(faces):
             self.normal[i], self.axis_u[i], self.axis_v[i] = face.normal, face.axis_u, face.axis_v
-            self.material[i], self.label[i], self.plane[i] = face.material, face.label, i
+            self.material[i], self.label[i] = face.material, face.label
+            self.plane[i] = face.plane_id
         for j, cyl in enumerate(self.scene.cylinders):
             self.material[n_f + j] = cyl.material
             self.label[n_f + j] = 2  # LABEL_VERTICAL: a pole's mantle is plumb
@@ -466,7 +469,14 @@ class Renderer:
         noise = sim.noise
         if sim.light.target_grey > 0:
             # one auto-exposure for both cameras, as a synchronised stereo head does
-            gain = np.float32(sim.light.target_grey / max(float(img_l.mean()), 1.0))
+            # aim at a mean grey, but keep highlights off the clip (concrete next to asphalt)
+            bright = float(np.percentile(img_l[::4, ::4], _HIGHLIGHT_PERCENTILE))
+            gain = np.float32(
+                min(
+                    sim.light.target_grey / max(float(img_l.mean()), 1.0),
+                    sim.light.highlight_grey / max(bright, 1.0),
+                )
+            )
             img_l *= gain
             img_r *= gain
         if noise.blur_sigma_px > 0:

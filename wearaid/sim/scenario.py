@@ -153,10 +153,22 @@ class Level:
     )
     texture: Texture = param("concrete", help="material of its surface")
     side_texture: Texture | None = param(None, help="material of its sides (None: texture)")
+    edge_paint_m: float = param(
+        0.0,
+        help="width of a painted strip along its near edge (on its top when raised, on the "
+        "ground before it when sunken); 0 for none",
+        unit="m",
+        min=0.0,
+        max=1.0,
+    )
 
     def __post_init__(self) -> None:
         _check_span("x", self.x)
         _check_span("z", self.z)
+        if self.edge_paint_m >= self.z[1] - self.z[0]:
+            raise ValueError(
+                f"edge_paint_m: expected less than the level's depth, got {self.edge_paint_m!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -181,9 +193,20 @@ class Stairs:
     )
     texture: Texture = param("concrete", help="material of the treads")
     side_texture: Texture | None = param(None, help="material of risers and sides")
+    nosing_m: float = param(
+        0.0,
+        help="depth of a contrasting painted strip at each step's edge; 0 for none",
+        unit="m",
+        min=0.0,
+        max=0.2,
+    )
 
     def __post_init__(self) -> None:
         _check_span("x", self.x)
+        if self.nosing_m >= self.tread_m:
+            raise ValueError(
+                f"nosing_m: expected less than tread_m ({self.tread_m!r}), got {self.nosing_m!r}"
+            )
 
 
 @dataclass(frozen=True)

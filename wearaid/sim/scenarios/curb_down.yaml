@@ -6,7 +6,8 @@ walk:
   head: {bob_m: 0.02, pitch_deg: 3, roll_deg: 2, yaw_deg: 7}
 ground: {height_m: 0.0, texture: concrete}
 objects:
-  - {type: level, x: [-6, 6], z: [5.5, 30], height_m: -0.15, texture: asphalt, side_texture: paint}
+  - {type: level, x: [-6, 6], z: [5.5, 30], height_m: -0.15, texture: asphalt, side_texture: paint,
+     edge_paint_m: 0.1}
 lighting:
   sun_azimuth_deg: 150
   shadows:

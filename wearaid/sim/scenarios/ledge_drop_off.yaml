@@ -8,6 +8,6 @@ walk:
 ground: {height_m: 0.0, texture: concrete}
 objects:
   - {type: level, x: [-10, 10], z: [5.5, 40], height_m: -0.9, texture: asphalt,
-     side_texture: concrete}
+     side_texture: concrete, edge_paint_m: 0.15}
 expect:
   - {type: drop_off, at: [-1.0, 5.5], to: [1.0, 5.5], height_m: -0.9}

@@ -7,7 +7,7 @@ walk:
 ground: {height_m: 0.0, texture: concrete}
 objects:
   - {type: stairs, x: [-2.5, 2.5], z_start: 6.0, steps: 5, riser_m: 0.13, tread_m: 0.35,
-     direction: down, landing_m: 8.0, texture: concrete, side_texture: brick}
+     direction: down, landing_m: 8.0, texture: concrete, side_texture: brick, nosing_m: 0.05}
 lighting:
   shadows:
     - {type: building, from: [-7, -5], to: [-7, 40], height_m: 8}

@@ -7,7 +7,7 @@ walk:
 ground: {height_m: 0.0, texture: asphalt}
 objects:
   - {type: stairs, x: [-1.5, 1.5], z_start: 5.5, steps: 4, riser_m: 0.17, tread_m: 0.30,
-     direction: up, landing_m: 6.0, texture: concrete}
+     direction: up, landing_m: 6.0, texture: concrete, nosing_m: 0.05}
 expect:
   - {type: stairs_up, at: [-1.0, 5.5], to: [1.0, 5.5], height_m: 0.68, steps: 4, riser_m: 0.17,
      tread_m: 0.30}
