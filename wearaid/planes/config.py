@@ -11,7 +11,7 @@ from wearaid.schema import param
 class VoxelConfig:
     """Image cells and their RANSAC + SVD plane fits (the seed's voxel baseline)."""
 
-    cell_px: int = param(8, help="side of a cell at 320 px image width (scaled with the width)",
+    cell_px: int = param(12, help="side of a cell at 320 px image width (scaled with the width)",
                          unit="px", min=2, max=64)
     planes_per_cell: int = param(2, help="planes RANSAC may find in one cell (a cell can "
                                  "straddle a step's edge)", min=1, max=3)
@@ -21,7 +21,7 @@ class VoxelConfig:
                               min=3, max=4096)
     ransac_iterations: int = param(10, help="RANSAC hypotheses per cell and round", min=1,
                                    max=200)
-    ransac_inlier_m: float = param(0.01, help="point-to-plane distance of a RANSAC inlier at "
+    ransac_inlier_m: float = param(0.015, help="point-to-plane distance of a RANSAC inlier at "
                                    "1 m; grows with depth squared like stereo noise", unit="m",
                                    min=0.001, max=0.2)
     seed: int = param(0, help="seed of the RANSAC sampling (results are reproducible)", min=0)
@@ -31,7 +31,7 @@ class VoxelConfig:
 class TensorVotingConfig:
     """Tensor voting among voxel centroids (Medioni, Lee, Tang 2000)."""
 
-    sigma_cells: float = param(2.0, help="scale of a voter's field in cell widths at its depth "
+    sigma_cells: float = param(3.0, help="scale of a voter's field in cell widths at its depth "
                                "(the field grows with distance, as the cells do)", min=0.5,
                                max=10.0)
     sigma_min_m: float = param(0.05, help="smallest scale of the voting field", unit="m",
@@ -73,7 +73,7 @@ class ClusterConfig:
                                       min=1.0, max=45.0)
     vertical_min_deg: float = param(70.0, help="a plane at least this far from level is "
                                     "vertical", unit="deg", min=45.0, max=89.0)
-    tilted_min_share: float = param(0.15, help="a tilted orientation cluster (neither level nor "
+    tilted_min_share: float = param(0.5, help="a tilted orientation cluster (neither level nor "
                                     "upright) needs this share of all votes", min=0.0, max=1.0)
     azimuth_bin_deg: float = param(3.0, help="bin of the vertical planes' azimuth histogram",
                                    unit="deg", min=0.5, max=30.0)
