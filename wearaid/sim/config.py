@@ -131,6 +131,12 @@ class SimRenderConfig:
         min_exclusive=True,
     )
     far_m: float = param(200.0, help="extent of the ground plane", unit="m", min=5.0, max=5000.0)
+    shadow_samples: int = param(
+        5,
+        help="rays toward the sun's disc per shadow test of a block (soft edges)",
+        min=1,
+        max=32,
+    )
     horizontal_tolerance_deg: float = param(
         15.0,
         help="a surface within this of level is labelled horizontal",

@@ -151,6 +151,9 @@ class Renderer:
         )
         self.ambient = lighting.ambient if lighting.ambient is not None else light.ambient
         self.tan_penumbra = math.tan(math.radians(light.penumbra_deg))
+        self.sun_samples = _sun_disc(
+            self.sun, math.radians(light.penumbra_deg), sim.render.shadow_samples
+        )
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = ((xx - self.cx) ** 2 + (yy - self.cy) ** 2) / (self.cx**2 + self.cy**2)
         self.vignette = (1.0 - sim.noise.vignetting * r2).astype(np.float32)
@@ -344,14 +347,21 @@ class Renderer:
         rot: NDArray[np.float64],
         lit: NDArray[np.float32],
     ) -> None:
-        """Darken points whose ray to the sun passes through one of the scene's blocks."""
-        sun = self.sun
+        """Darken points whose rays to the sun's disc pass through one of the scene's blocks.
+
+        Each block is tested along ``len(self.sun_samples)`` directions spread over the
+        penumbra cone, so its shadow has a soft edge that widens with distance.
+        """
         w = self.size[1]
         rows, cols = idx // w, idx % w
+        weight = np.float32(1.0 / len(self.sun_samples))
         for corners in self.scene.shadow_casters:
-            drop = (corners[:, 1] - self.lowest_y) / sun[1]
-            volume = np.vstack([corners, corners - drop[:, None] * sun[None, :]])
-            win = self._window(volume, origin, rot, polygon=False)
+            planes = _box_planes(corners)
+            volume = [corners]
+            for sun in self.sun_samples:
+                drop = (corners[:, 1] - self.lowest_y) / sun[1]
+                volume.append(corners - drop[:, None] * sun[None, :])
+            win = self._window(np.vstack(volume), origin, rot, polygon=False)
             if win is None:
                 continue
             r0, r1, c0, c1 = win
@@ -359,35 +369,25 @@ class Renderer:
             if sel.size == 0:
                 continue
             x, y, z = px[sel], py[sel], pz[sel]
-            s_lo = np.full(sel.shape, _SHADOW_EPS_M, np.float32)
-            s_hi = np.full(sel.shape, np.inf, np.float32)
-            centre = corners.mean(axis=0)
-            for quad in (
-                (4, 5, 6, 7),
-                (0, 1, 2, 3),
-                (0, 1, 5, 4),
-                (1, 2, 6, 5),
-                (2, 3, 7, 6),
-                (3, 0, 4, 7),
-            ):
-                p0, p1, p2 = corners[quad[0]], corners[quad[1]], corners[quad[3]]
-                n = np.cross(p1 - p0, p2 - p0)
-                n /= np.linalg.norm(n)
-                if n @ (p0 - centre) < 0:
-                    n = -n
-                d = float(n @ p0)
-                denom = float(n @ sun)
-                num = np.float32(d) - (
-                    np.float32(n[0]) * x + np.float32(n[1]) * y + np.float32(n[2]) * z
-                )
-                if abs(denom) < 1e-12:
-                    s_hi = np.where(num < 0, -np.inf, s_hi).astype(np.float32)
-                elif denom > 0:
-                    s_hi = np.minimum(s_hi, num / np.float32(denom))
-                else:
-                    s_lo = np.maximum(s_lo, num / np.float32(denom))
-            blocked = s_hi > s_lo
-            lit[sel[blocked]] = 0.0
+            # signed distance of each point inside each face's plane (d - n·p), per face
+            inside = [
+                np.float32(d) - (np.float32(n[0]) * x + np.float32(n[1]) * y + np.float32(n[2]) * z)
+                for n, d in planes
+            ]
+            blocked = np.zeros(sel.shape, np.float32)
+            for sun in self.sun_samples:
+                s_lo = np.full(sel.shape, _SHADOW_EPS_M, np.float32)
+                s_hi = np.full(sel.shape, np.inf, np.float32)
+                for (n, _), num in zip(planes, inside, strict=True):
+                    denom = float(n @ sun)
+                    if abs(denom) < 1e-12:
+                        s_hi = np.where(num < 0, -np.inf, s_hi).astype(np.float32)
+                    elif denom > 0:
+                        s_hi = np.minimum(s_hi, num / np.float32(denom))
+                    else:
+                        s_lo = np.maximum(s_lo, num / np.float32(denom))
+                blocked += weight * (s_hi > s_lo)
+            lit[sel] *= 1.0 - blocked
 
     def shade(
         self,
@@ -509,6 +509,46 @@ class Renderer:
             up_imu=up_imu,
             t_s=float(t_s),
         )
+
+
+def _box_planes(corners: NDArray[np.float64]) -> list[tuple[NDArray[np.float64], float]]:
+    """Outward unit normals and offsets (n, d: n·p <= d inside) of a hexahedron's six faces."""
+    centre = corners.mean(axis=0)
+    planes = []
+    for quad in (
+        (4, 5, 6, 7),
+        (0, 1, 2, 3),
+        (0, 1, 5, 4),
+        (1, 2, 6, 5),
+        (2, 3, 7, 6),
+        (3, 0, 4, 7),
+    ):
+        p0, p1, p2 = corners[quad[0]], corners[quad[1]], corners[quad[3]]
+        n = np.cross(p1 - p0, p2 - p0)
+        n /= np.linalg.norm(n)
+        if n @ (p0 - centre) < 0:
+            n = -n
+        planes.append((n, float(n @ p0)))
+    return planes
+
+
+def _sun_disc(
+    sun: NDArray[np.float64], half_angle_rad: float, samples: int
+) -> list[NDArray[np.float64]]:
+    """Directions toward the sun's disc: its centre and a ring at ``half_angle_rad``."""
+    if samples <= 1 or half_angle_rad <= 0:
+        return [sun]
+    e1 = np.cross(sun, [0.0, 1.0, 0.0])
+    if np.linalg.norm(e1) < 1e-9:
+        e1 = np.array([1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(sun, e1)
+    out = [sun]
+    for k in range(samples - 1):
+        a = 2.0 * math.pi * k / (samples - 1)
+        d = sun + math.tan(half_angle_rad) * (math.cos(a) * e1 + math.sin(a) * e2)
+        out.append(d / np.linalg.norm(d))
+    return out
 
 
 def _tilted(
