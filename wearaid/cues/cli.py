@@ -18,6 +18,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from wearaid.audio.registry import open_audio_sink
+from wearaid.audio.simpleaudio_sink import SimpleaudioSink
 from wearaid.audio.wav_sink import WavSink, read_wav
 from wearaid.config import Config, load_config
 from wearaid.cues.bank import build_bank
@@ -85,6 +87,21 @@ def _print_events(events: Sequence[CueEvent]) -> None:
         )
 
 
+def _play_file(config: Config, wav: Path) -> None:
+    """Play a written WAV through ``audio.backend`` (the instructor's ear), then return."""
+    stereo, rate = read_wav(wav)
+    if rate != config.audio.sample_rate_hz or stereo.shape[1] != 2:
+        raise ConfigError(
+            f"audio.sample_rate_hz: {wav} is {rate} Hz, {stereo.shape[1]} channel(s); "
+            f"expected {config.audio.sample_rate_hz!r} Hz stereo"
+        )
+    with open_audio_sink(config, out_dir=wav.parent / f"{wav.stem}.played") as sink:
+        voice = sink.play(stereo, key=wav.name, now_s=0.0)
+        print(f"playing {voice.duration_s:.1f} s on {config.audio.backend}", file=sys.stderr)
+        if isinstance(sink, SimpleaudioSink):
+            sink.wait_done()
+
+
 def _preview(args: argparse.Namespace) -> int:
     config = _load(args.config)
     try:
@@ -118,6 +135,8 @@ def _preview(args: argparse.Namespace) -> int:
     else:
         _print_events(events)
         print(f"# wrote {out} and {out.with_suffix('.jsonl')}", file=sys.stderr)
+    if args.play:
+        _play_file(config, out)
     return 0
 
 
@@ -227,6 +246,8 @@ def _demo(args: argparse.Namespace) -> int:
             f"# wrote {out} ({stereo.shape[0] / rate:.1f} s), {png}, {out.with_suffix('.jsonl')}",
             file=sys.stderr,
         )
+    if args.play:
+        _play_file(config, out)
     return 0
 
 
@@ -256,6 +277,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         p.add_argument("--config", help="config file (default: config/default.yaml)")
         p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
+    def playable(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--play", action="store_true", help="then play the WAV through audio.backend"
+        )
+
     preview = cues_sub.add_parser("preview", help="render one hazard's cue as heard to a WAV")
     preview.add_argument(
         "--hazard", required=True, help=f"one of {', '.join(t.value for t in HazardType)}"
@@ -266,6 +292,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     preview.add_argument("--seconds", type=float, default=3.0, help="how long the hazard stays")
     preview.add_argument("--frame-rate", type=float, default=15.0, help="frames per second")
     common(preview)
+    playable(preview)
     preview.set_defaults(func=_preview)
 
     demo = cues_sub.add_parser(
@@ -276,6 +303,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     demo.add_argument("--gap", type=float, default=0.5, help="silence between hazard types")
     demo.add_argument("--frame-rate", type=float, default=15.0, help="frames per second")
     common(demo)
+    playable(demo)
     demo.set_defaults(func=_demo)
 
     bank = cues_sub.add_parser("bank", help="render the cue bank; print its size and cost")
