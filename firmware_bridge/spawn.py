@@ -178,6 +178,21 @@ class EmulatorProcess:
         with contextlib.suppress(FileNotFoundError):
             self._link.unlink()
 
+    def terminate(self) -> None:
+        """Unplug cleanly: SIGTERM (the emulator logs motors off and closes its pty), reap it.
+
+        Unlike :meth:`stop`, the emulator may be started again.
+        """
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.send_signal(signal.SIGTERM)
+            try:
+                self._proc.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+        self._reap()
+        with contextlib.suppress(FileNotFoundError):
+            self._link.unlink()
+
     def stop(self) -> None:
         """Stop the emulator cleanly (it logs motors off), reap it and join the log reader."""
         if self._closed:

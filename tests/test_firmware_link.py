@@ -163,11 +163,12 @@ def test_killed_host_leaves_every_motor_off_within_500_ms(emulator: EmulatorProc
     assert "failsafe: all motors off" in emulator.stderr_text
 
 
-def test_replugged_emulator_reconnects_within_2_s(emulator: EmulatorProcess) -> None:
+@pytest.mark.parametrize("unplug", ["kill", "terminate"])
+def test_replugged_emulator_reconnects_within_2_s(emulator: EmulatorProcess, unplug: str) -> None:
     states: list[LinkState] = []
     with BeltLink.open(emulator.port, on_state_change=states.append) as link:
         link.set_motors([MotorSetting(3, 60)])
-        emulator.kill()
+        {"kill": emulator.kill, "terminate": emulator.terminate}[unplug]()
         assert link.wait_for_state(LinkState.LOST, 2.0)
         with pytest.raises(LinkError, match="lost"):
             link.set_motors([MotorSetting(3, 61)])
