@@ -223,3 +223,29 @@ def test_painted_edges_are_bright_bands_of_the_same_plane() -> None:
     assert band.sum() > 100 and before.sum() > 100
     assert float(frame.left[band].mean()) > 1.5 * float(frame.left[before].mean())
     assert set(np.unique(frame.planes[band | before]).tolist()) == {0}
+
+
+def test_a_block_casts_its_shadow_away_from_the_sun() -> None:
+    sim = dataclasses.replace(SimConfig(), noise=SimNoiseConfig(sensor_sigma=0.0, vignetting=0.0))
+    scenario = parse_scenario(
+        {
+            "name": "shadow_test",
+            "walk": {"duration_s": 2.0, "head": dict(STILL_HEAD)},
+            "ground": {"texture": "plaster"},
+            "objects": [{"type": "box", "min": [-0.3, 0.0, 3.0], "max": [0.3, 0.5, 3.3]}],
+            "lighting": {"sun_elevation_deg": 45.0, "sun_azimuth_deg": 90.0},
+        },
+        "test",
+    )
+    frame = render_frame(scenario, 0.0, sim, seed=0)
+    p = _world_points(frame, sim)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    ground = (np.abs(y) < 1e-3) & (x > -0.75) & (x < -0.35)
+    # the sun is to the right at 45 degrees: the 0.5 m block shades 0.5 m of ground to its left
+    shaded = ground & (z > 3.05) & (z < 3.25)
+    sunlit = ground & (z > 2.5) & (z < 2.9)
+    assert shaded.sum() > 100 and sunlit.sum() > 100
+    ratio = float(frame.left[shaded].mean()) / float(frame.left[sunlit].mean())
+    ambient = sim.light.ambient
+    direct = math.sin(math.radians(45.0))
+    assert ratio == pytest.approx(ambient / (ambient + (1 - ambient) * direct), abs=0.08)
