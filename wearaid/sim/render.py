@@ -154,6 +154,11 @@ class Renderer:
         self.sun_samples = _sun_disc(
             self.sun, math.radians(light.penumbra_deg), sim.render.shadow_samples
         )
+        # per shadow-casting block: corners, face planes, and how far the penumbra reaches
+        self.casters = []
+        for corners in self.scene.shadow_casters:
+            reach = (float(corners[:, 1].max()) - self.lowest_y) / max(self.sun[1], 1e-3)
+            self.casters.append((corners, _box_planes(corners), 1.5 * self.tan_penumbra * reach))
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = ((xx - self.cx) ** 2 + (yy - self.cy) ** 2) / (self.cx**2 + self.cy**2)
         self.vignette = (1.0 - sim.noise.vignetting * r2).astype(np.float32)
@@ -355,8 +360,7 @@ class Renderer:
         w = self.size[1]
         rows, cols = idx // w, idx % w
         weight = np.float32(1.0 / len(self.sun_samples))
-        for corners in self.scene.shadow_casters:
-            planes = _box_planes(corners)
+        for corners, planes, margin in self.casters:
             volume = [corners]
             for sun in self.sun_samples:
                 drop = (corners[:, 1] - self.lowest_y) / sun[1]
@@ -368,25 +372,16 @@ class Renderer:
             sel = np.flatnonzero((rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1))
             if sel.size == 0:
                 continue
+            # first the central ray against the block grown by the penumbra's reach: points it
+            # misses are fully lit, and only the rest are tested against the whole disc
+            near = _ray_hits_block(px[sel], py[sel], pz[sel], self.sun, planes, grow_m=margin)
+            sel = sel[near]
+            if sel.size == 0:
+                continue
             x, y, z = px[sel], py[sel], pz[sel]
-            # signed distance of each point inside each face's plane (d - n·p), per face
-            inside = [
-                np.float32(d) - (np.float32(n[0]) * x + np.float32(n[1]) * y + np.float32(n[2]) * z)
-                for n, d in planes
-            ]
             blocked = np.zeros(sel.shape, np.float32)
             for sun in self.sun_samples:
-                s_lo = np.full(sel.shape, _SHADOW_EPS_M, np.float32)
-                s_hi = np.full(sel.shape, np.inf, np.float32)
-                for (n, _), num in zip(planes, inside, strict=True):
-                    denom = float(n @ sun)
-                    if abs(denom) < 1e-12:
-                        s_hi = np.where(num < 0, -np.inf, s_hi).astype(np.float32)
-                    elif denom > 0:
-                        s_hi = np.minimum(s_hi, num / np.float32(denom))
-                    else:
-                        s_lo = np.maximum(s_lo, num / np.float32(denom))
-                blocked += weight * (s_hi > s_lo)
+                blocked += weight * _ray_hits_block(x, y, z, sun, planes, grow_m=0.0)
             lit[sel] *= 1.0 - blocked
 
     def shade(
@@ -509,6 +504,37 @@ class Renderer:
             up_imu=up_imu,
             t_s=float(t_s),
         )
+
+
+def _ray_hits_block(
+    x: NDArray[np.float32],
+    y: NDArray[np.float32],
+    z: NDArray[np.float32],
+    direction: NDArray[np.float64],
+    planes: list[tuple[NDArray[np.float64], float]],
+    *,
+    grow_m: float,
+) -> NDArray[np.bool_]:
+    """Which rays from points (N,) along ``direction`` pass through a convex block.
+
+    The block is the intersection of the half-spaces n·p <= d + grow_m (slab clipping of the
+    ray's parameter interval, starting just off the surface the point lies on).
+    """
+    s_lo = np.full(x.shape, _SHADOW_EPS_M, np.float32)
+    s_hi = np.full(x.shape, np.inf, np.float32)
+    for n, d in planes:
+        num = np.float32(d + grow_m) - (
+            np.float32(n[0]) * x + np.float32(n[1]) * y + np.float32(n[2]) * z
+        )
+        denom = float(n @ direction)
+        if abs(denom) < 1e-12:
+            s_hi = np.where(num < 0, np.float32(-np.inf), s_hi)
+        elif denom > 0:
+            s_hi = np.minimum(s_hi, num / np.float32(denom))
+        else:
+            s_lo = np.maximum(s_lo, num / np.float32(denom))
+    hit: NDArray[np.bool_] = s_hi > s_lo
+    return hit
 
 
 def _box_planes(corners: NDArray[np.float64]) -> list[tuple[NDArray[np.float64], float]]:
