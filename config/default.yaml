@@ -345,6 +345,7 @@ audio:
   backend: simpleaudio
   sample_rate_hz: 44100
   probe_s: 0.02
+  mix: auto
   wav_dir: out/audio
 
 belt:

@@ -43,15 +43,22 @@ PLAYER = textwrap.dedent(
     from wearaid.config import config_from_mapping
     from wearaid.errors import DeviceError
 
+    mix, overlap_s = sys.argv[3], float(sys.argv[4])
     config = config_from_mapping(
-        {"audio": {"backend": "simpleaudio", "sample_rate_hz": %(rate)d, "probe_s": %(probe)r}}
+        {"audio": {"backend": "simpleaudio", "sample_rate_hz": %(rate)d, "probe_s": %(probe)r,
+                   "mix": mix}}
     )
     buffers = np.load(sys.argv[1])
     try:
         with open_audio_sink(config) as sink:
+            print("mix:", sink.mix)
             for i, key in enumerate(json.loads(sys.argv[2])):
-                sink.play(buffers[f"b{i}"], key=key, now_s=float(i))
-                sink.wait_done()
+                # overlap_s > 0: each cue starts that long after the previous one (on the
+                # caller's clock), without waiting for it to end.
+                sink.play(buffers[f"b{i}"], key=key, now_s=i * (overlap_s or 1.0))
+                if not overlap_s:
+                    sink.wait_done()
+            sink.wait_done()
     except DeviceError as exc:
         print("DeviceError:", exc)
         sys.exit(3)
@@ -83,7 +90,12 @@ def alsa_file_config(capture: Path) -> str:
 
 
 def play_through_alsa(
-    tmp_path: Path, alsa_conf: str, keys: list[str], buffers: list[NDArray[np.int16]]
+    tmp_path: Path,
+    alsa_conf: str,
+    keys: list[str],
+    buffers: list[NDArray[np.int16]],
+    mix: str = "device",
+    overlap_s: float = 0.0,
 ) -> subprocess.CompletedProcess[str]:
     conf = tmp_path / "asound.conf"
     conf.write_text(alsa_conf, encoding="utf-8")
@@ -92,7 +104,7 @@ def play_through_alsa(
     env = dict(os.environ, ALSA_CONFIG_PATH=str(conf))
     return subprocess.run(
         [sys.executable, str(tmp_path / "player.py"), str(tmp_path / "buffers.npz"),
-         json.dumps(keys)],
+         json.dumps(keys), mix, str(overlap_s)],
         env=env, capture_output=True, text=True, timeout=60, check=False,
     )  # fmt: skip
 
@@ -198,3 +210,46 @@ def test_missing_device_is_a_device_error_not_a_crash(tmp_path: Path, itd_bank: 
     done = play_through_alsa(tmp_path, conf, [key], [itd_bank.buffer(key)])
     assert done.returncode == 3, f"{done.stdout}\n{done.stderr}"
     assert "DeviceError: audio.backend 'simpleaudio': cannot play 'probe'" in done.stdout
+
+
+def test_sink_mixing_replaces_the_stream_with_the_remainder_of_both(
+    tmp_path: Path, itd_bank: CueBank
+) -> None:
+    # For a PCM without dmix: one stream at a time, re-mixed when a second cue starts.
+    first, second = hazard_cue_key("drop_off", 0, 0.0), hazard_cue_key("wall", 2, 60.0)
+    a, b = itd_bank.buffer(first), itd_bank.buffer(second)
+    capture = tmp_path / "capture.raw"
+    overlap_s = 0.1
+    done = play_through_alsa(
+        tmp_path, alsa_file_config(capture), [first, second], [a, b], "sink", overlap_s
+    )
+    assert done.returncode == 0, f"{done.stdout}\n{done.stderr}"
+    assert "mix: sink" in done.stdout
+    raw = np.fromfile(capture, dtype="<i2").reshape(-1, 2)
+    offset = round(overlap_s * RATE_HZ)
+    rest = a[offset:].astype(np.int32)
+    remix = np.zeros((max(rest.shape[0], b.shape[0]), 2), np.int32)
+    remix[: rest.shape[0]] += rest
+    remix[: b.shape[0]] += b
+    remix = np.clip(remix, -32768, 32767).astype(np.int16)
+    probe_n = round(PROBE_S * RATE_HZ)
+    # probe, then however much of the first stream played before the second cue, then the
+    # re-mix in full.
+    head = raw[probe_n : raw.shape[0] - remix.shape[0]]
+    assert raw.shape[0] >= probe_n + remix.shape[0]
+    assert head.shape[0] <= a.shape[0]
+    np.testing.assert_array_equal(head, a[: head.shape[0]])
+    np.testing.assert_array_equal(raw[raw.shape[0] - remix.shape[0] :], remix)
+
+
+def test_auto_mix_uses_the_pcm_when_it_takes_two_streams(tmp_path: Path, itd_bank: CueBank) -> None:
+    key = hazard_cue_key("wall", 0, 0.0)
+    capture = tmp_path / "capture.raw"
+    done = play_through_alsa(
+        tmp_path, alsa_file_config(capture), [key], [itd_bank.buffer(key)], "auto"
+    )
+    assert done.returncode == 0, f"{done.stdout}\n{done.stderr}"
+    assert "mix: device" in done.stdout
+    raw = np.fromfile(capture, dtype="<i2").reshape(-1, 2)
+    # Two overlapping probes of silence, then the cue.
+    assert raw.shape[0] == 2 * round(PROBE_S * RATE_HZ) + itd_bank.buffer(key).shape[0]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from wearaid.schema import param
 
@@ -19,6 +20,10 @@ class AudioConfig:
         unit="s",
         min=0.0,
         max=1.0,
+    )
+    mix: Literal["auto", "device", "sink"] = param(
+        "auto",
+        help="simpleaudio: who mixes overlapping cues: the PCM (dmix), this sink, or auto-detect",
     )
     wav_dir: str = param(
         "out/audio", help="wav: folder of cues.wav and cues.jsonl when the caller gives none"
