@@ -164,6 +164,7 @@ def _walk(args: argparse.Namespace) -> int:
                 "nearest_hazard": None if nearest is None else nearest.type,
                 "nearest_distance_m": None if nearest is None else round(nearest.distance_m, 2),
                 "nearest_bearing_deg": None if nearest is None else round(nearest.bearing_deg, 1),
+                "nearest_in_view": None if nearest is None else nearest.in_view,
             }
         )
         print(
@@ -189,6 +190,7 @@ def _walk(args: argparse.Namespace) -> int:
             if row["nearest_hazard"] is None
             else f"{row['nearest_hazard']} at {row['nearest_distance_m']:.2f} m, "
             f"{row['nearest_bearing_deg']:+.1f} deg"
+            + ("" if row["nearest_in_view"] else " (out of view)")
         )
         print(
             f"{row['frame']:>5} {row['t_s']:>6.2f} {row['render_ms']:>9.1f} "
