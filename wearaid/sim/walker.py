@@ -43,7 +43,8 @@ class ExpectedHazardView:
     x_m, z_m : body-frame coordinates of that nearest point
     height_m, steps, riser_m, tread_m : as in the scenario's ``expect``
     in_view : the nearest point lies in front of the left camera and inside its image (on the
-        walkable surface, or at ``height_m`` for a head obstacle; occlusion is not considered)
+        walkable surface, also half-way up an obstacle or wall, or at ``height_m`` for a head
+        obstacle; occlusion is not considered)
     """
 
     type: str
@@ -212,19 +213,23 @@ def expected_hazards_at(scenario: Scenario, t_s: float, sim: SimConfig) -> list[
         if bearing <= -180.0:
             bearing += 360.0
         if hazard.type == "head_obstacle" and hazard.height_m is not None:
-            qy = hazard.height_m
+            heights = [hazard.height_m]
         else:
-            # the surface just on the walker's side of the edge
+            # the surface just on the walker's side of the edge (an obstacle's foot) ...
             reach = max(math.hypot(dx, dz), 1e-9)
-            qy = scene.surface_height(
+            foot = scene.surface_height(
                 qx - _EDGE_SIDE_M * dx / reach, qz - _EDGE_SIDE_M * dz / reach
             )
-        p = camera_from_world @ np.array([qx, qy, qz, 1.0])
+            heights = [foot]
+            if hazard.type in ("obstacle", "wall") and hazard.height_m is not None:
+                heights.append(foot + hazard.height_m / 2.0)  # ... or its middle
         in_view = False
-        if p[2] > sim.render.near_m:
-            u = focal * p[0] / p[2] + (rig.width_px - 1) / 2.0
-            v = focal * p[1] / p[2] + (rig.height_px - 1) / 2.0
-            in_view = bool(0 <= u <= rig.width_px - 1 and 0 <= v <= rig.height_px - 1)
+        for qy in heights:
+            p = camera_from_world @ np.array([qx, qy, qz, 1.0])
+            if p[2] > sim.render.near_m:
+                u = focal * p[0] / p[2] + (rig.width_px - 1) / 2.0
+                v = focal * p[1] / p[2] + (rig.height_px - 1) / 2.0
+                in_view |= bool(0 <= u <= rig.width_px - 1 and 0 <= v <= rig.height_px - 1)
         views.append(
             ExpectedHazardView(
                 type=hazard.type,
