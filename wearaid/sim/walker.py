@@ -43,7 +43,7 @@ class ExpectedHazardView:
     x_m, z_m : body-frame coordinates of that nearest point
     height_m, steps, riser_m, tread_m : as in the scenario's ``expect``
     in_view : the nearest point lies in front of the left camera and inside its image (on the
-        walkable surface, also half-way up an obstacle or wall, or at ``height_m`` for a head
+        walkable surface or, for an obstacle or wall, anywhere up its height, or at ``height_m`` for a head
         obstacle; occlusion is not considered)
     """
 
@@ -222,7 +222,8 @@ def expected_hazards_at(scenario: Scenario, t_s: float, sim: SimConfig) -> list[
             )
             heights = [foot]
             if hazard.type in ("obstacle", "wall") and hazard.height_m is not None:
-                heights.append(foot + hazard.height_m / 2.0)  # ... or its middle
+                # ... or any point up its height
+                heights += [foot + f * hazard.height_m for f in (0.25, 0.5, 0.75, 1.0)]
         in_view = False
         for qy in heights:
             p = camera_from_world @ np.array([qx, qy, qz, 1.0])
