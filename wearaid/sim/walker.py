@@ -42,9 +42,9 @@ class ExpectedHazardView:
     bearing_deg : 0 ahead (the optical axis' horizontal projection), positive right, (-180, 180]
     x_m, z_m : body-frame coordinates of that nearest point
     height_m, steps, riser_m, tread_m : as in the scenario's ``expect``
-    in_view : the nearest point lies in front of the left camera and inside its image (on the
-        walkable surface or, for an obstacle or wall, anywhere up its height, or at ``height_m`` for a head
-        obstacle; occlusion is not considered)
+    in_view : the nearest point lies in front of the left camera and inside its image: on the
+        walkable surface (an obstacle or a wall: anywhere up its height; a head obstacle: at its
+        ``height_m``); occlusion is not considered
     """
 
     type: str
