@@ -9,10 +9,12 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_VERTICAL
-from wearaid.sim.config import SimConfig, SimNoiseConfig
+from wearaid.sim.config import SimConfig, SimNoiseConfig, SimRigConfig
 from wearaid.sim.render import RenderedFrame, render_frame, rig_calibration
 from wearaid.sim.scenario import Scenario, builtin_scenario_names, load_scenario, parse_scenario
 
@@ -249,3 +251,40 @@ def test_a_block_casts_its_shadow_away_from_the_sun() -> None:
     ambient = sim.light.ambient
     direct = math.sin(math.radians(45.0))
     assert ratio == pytest.approx(ambient / (ambient + (1 - ambient) * direct), abs=0.08)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    height_m=st.floats(0.8, 2.0),
+    pitch_deg=st.floats(5.0, 70.0),
+    heading_deg=st.floats(-180.0, 180.0),
+    t_s=st.floats(0.0, 3.0),
+)
+def test_ground_depth_matches_ray_plane_for_any_pose(
+    height_m: float, pitch_deg: float, heading_deg: float, t_s: float
+) -> None:
+    sim = dataclasses.replace(
+        SimConfig(), rig=SimRigConfig(width_px=64, height_px=48, hfov_deg=70.0)
+    )
+    scenario = parse_scenario(
+        {
+            "name": "pose_test",
+            "camera": {"height_m": height_m, "pitch_deg": pitch_deg},
+            "walk": {"duration_s": 3.0, "heading_deg": heading_deg},  # default head motion
+            "ground": {"height_m": 0.3},
+        },
+        "test",
+    )
+    frame = render_frame(scenario, t_s, sim, seed=0)
+    rays = _rays_world(frame, sim)
+    origin = frame.world_from_camera[:3, 3]
+    assert origin[1] == pytest.approx(0.3 + height_m, abs=0.03)  # head bob is 2 cm
+    with np.errstate(divide="ignore"):
+        t_ground = (0.3 - origin[1]) / rays[..., 1]
+    hit = np.isfinite(frame.depth)
+    expected_hit = (t_ground > 0) & (t_ground < 150.0)
+    ground = hit & expected_hit
+    assert ground.sum() > 0.9 * min(expected_hit.sum(), hit.sum())
+    rel = np.abs(frame.depth[ground] - t_ground[ground]) / t_ground[ground]
+    assert np.max(rel) < 1e-4
+    assert np.all(frame.labels[ground] == LABEL_HORIZONTAL)
