@@ -265,6 +265,15 @@ def test_announce_reload_and_missing_speech(
         with pytest.raises(ConfigError, match=r"cues.profiles.step_down.earcon.base_frequency_hz"):
             player.reload(replace(no_espeak, profiles=shrill))
         assert player.bank.buffer("step_down/L2/+0") is new  # the old bank stays in force
+        # A bank built elsewhere (a worker thread) is swapped in without rendering here.
+        prebuilt = build_bank(
+            no_espeak, RATE_HZ, only=["vision_offline", "step_down"],
+            phrase_cache=player.phrase_cache,
+        )  # fmt: skip
+        assert player.reload(no_espeak, bank=prebuilt) is prebuilt.report
+        assert player.bank is prebuilt
+        with pytest.raises(ValueError, match="another config"):
+            player.reload(replace(no_espeak, profiles=louder), bank=prebuilt)
         player.close(3.0)
         player.close(3.0)
     assert "phrase(s) not spoken" in caplog.text

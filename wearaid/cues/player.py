@@ -203,24 +203,46 @@ class CuePlayer:
         self._state = replace(self._state, sounding=())
         return events
 
-    def reload(self, config: CuesConfig) -> BankReport:
+    @property
+    def phrase_cache(self) -> PhraseCache:
+        """Spoken phrases already rendered (pass to :func:`build_bank` to reuse them)."""
+        return self._phrases
+
+    def reload(self, config: CuesConfig, *, bank: CueBank | None = None) -> BankReport:
         """Rebuild the bank from ``config``; on failure the old bank and config stay in force.
 
         Sounding cues play on (the sink holds their samples); the policy's memory is kept so a
         reload does not re-announce every hazard.
 
+        Parameters
+        ----------
+        config : the new ``cues`` section
+        bank : a bank already built from ``config`` (e.g. on a worker thread with
+            ``build_bank(config, player.sample_rate_hz, phrase_cache=player.phrase_cache)``,
+            so the frame loop does not stall for the ~1 s a full build takes); None builds here
+
         Raises
         ------
         ConfigError
             The new profiles cannot be rendered; nothing changed.
+        ValueError
+            ``bank`` was built from another config or at another rate.
         """
-        try:
-            bank = build_bank(
-                config, self.sample_rate_hz, only=self._only, phrase_cache=self._phrases
-            )
-        except ConfigError:
-            log.warning("cue reload rejected; keeping the previous profiles")
-            raise
+        if bank is not None:
+            if bank.config != config or bank.report.sample_rate_hz != self.sample_rate_hz:
+                raise ValueError(
+                    f"bank: expected a bank of this config at {self.sample_rate_hz} Hz, got one "
+                    f"at {bank.report.sample_rate_hz} Hz"
+                    + ("" if bank.config == config else " of another config")
+                )
+        else:
+            try:
+                bank = build_bank(
+                    config, self.sample_rate_hz, only=self._only, phrase_cache=self._phrases
+                )
+            except ConfigError:
+                log.warning("cue reload rejected; keeping the previous profiles")
+                raise
         self._bank = bank
         self._config = config
         return bank.report
