@@ -205,7 +205,7 @@ def fit_cells(
 def stick_ball_votes(
     voter: NDArray[np.int64], receiver: NDArray[np.int64], centroids: NDArray[np.float64],
     normals: NDArray[np.float64], weights: NDArray[np.float64], is_stick: NDArray[np.bool_],
-    sigmas: NDArray[np.float64], curvature_weight: float, self_weight: float,
+    sigmas: NDArray[np.float64], curvature_weight: float, self_weights: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Summed tensors (V, 6: xx, xy, xz, yy, yz, zz) of one tensor-voting pass.
 
@@ -216,7 +216,7 @@ def stick_ball_votes(
     max_angle = math.pi / 4
     for i in range(n_vox):
         if is_stick[i]:
-            w = self_weight * weights[i]
+            w = self_weights[i]
             nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
             total[i, 0] += w * nx * nx
             total[i, 1] += w * nx * ny

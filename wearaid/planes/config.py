@@ -48,6 +48,14 @@ class TensorVotingConfig:
                         min=1, max=4)
     self_weight: float = param(1.0, help="weight of a voxel's own initial tensor in its sum",
                                min=0.0, max=100.0)
+    confident_residual_m: float = param(
+        0.002, help="a voxel fitted with an RMS residual well under this (at 1 m, growing "
+        "with depth squared) is confident", unit="m", min=0.0001, max=0.1,
+    )
+    confident_self_weight: float = param(
+        10.0, help="extra weight of a confident voxel's own tensor, so that a thin riser "
+        "between two treads is not voted flat", min=0.0, max=1000.0,
+    )
     outlier_saliency: float = param(
         0.1, help="a voxel whose surface saliency is below this fraction of the median is an "
         "outlier", min=0.0, max=1.0,
@@ -64,6 +72,10 @@ class ClusterConfig:
     )
     up_min_plane_points: int = param(2000, help="a level plane needs this many points to "
                                      "correct the up vector", min=10, max=10000000)
+    up_near_range_m: float = param(3.0, help="the ground is fitted out to this depth to refine "
+                                   "the up vector", unit="m", min=0.5, max=20.0)
+    up_recluster_deg: float = param(0.5, help="cluster again when the up vector was corrected "
+                                    "by more than this", unit="deg", min=0.01, max=30.0)
     candidates: int = param(5, help="planes each point may choose among (its cell's and "
                             "neighbours')", min=1, max=27)
     angle_bin_deg: float = param(1.0, help="bin of the angle-to-up histogram", unit="deg",

@@ -358,25 +358,68 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
 
 
 def _refined_up(
-    up: NDArray[np.float64], plane_normals: NDArray[np.float64], plane_counts: NDArray[np.int64],
-    cfg: ClusterConfig,
+    up: NDArray[np.float64], points: NDArray[np.float32], point_plane: NDArray[np.int32],
+    plane_normals: NDArray[np.float64], plane_counts: NDArray[np.int64], cfg: ClusterConfig,
 ) -> NDArray[np.float64]:
-    """Up from the large, nearly level planes' global fits (ground-plane refinement).
+    """Up from the ground's global fit near the walker (ground-plane refinement).
 
     A plane fitted through thousands of points spanning metres is a far better level than any
-    patch normal; their count-weighted mean replaces ``up`` when within the allowed correction.
+    patch normal or a consumer IMU. Only the near part is fitted, so that a far tread merged
+    into the ground by the offset vote (stereo noise grows with distance) cannot tilt it.
     """
     if not len(plane_normals):
         return up
     cos = plane_normals @ up
-    near = (np.abs(cos) >= np.cos(np.radians(cfg.up_correction_max_deg))) & (
-        plane_counts >= cfg.up_min_plane_points
+    level = np.flatnonzero(
+        (np.abs(cos) >= np.cos(np.radians(cfg.up_correction_max_deg)))
+        & (plane_counts >= cfg.up_min_plane_points)
     )
-    if not np.any(near):
+    if not len(level):
         return up
-    mean = (plane_normals[near] * (np.sign(cos[near]) * plane_counts[near])[:, None]).sum(axis=0)
-    norm = float(np.linalg.norm(mean))
-    return up if norm < 1e-9 else mean / norm
+    near = np.isfinite(points[..., 2]) & (points[..., 2] <= cfg.up_near_range_m)
+    near_counts = np.bincount(point_plane[near & (point_plane >= 0)], minlength=len(plane_normals))
+    ground = level[np.argmax(near_counts[level])]
+    mask = near & (point_plane == ground)
+    if mask.sum() < cfg.up_min_plane_points:
+        return up
+    p = points[mask].astype(np.float64)
+    design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
+    abc = np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0]
+    normal, _ = plane_from_abc(abc[None, :])
+    fitted = normal[0] * np.sign(normal[0] @ up)
+    if fitted @ up < np.cos(np.radians(cfg.up_correction_max_deg)):
+        return up
+    return np.asarray(fitted, dtype=np.float64)
+
+
+def _assign(
+    points: NDArray[np.float32], fits: VoxelFits, clusters: _VoxelClusters, cfg: ClusterConfig
+) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.int64]]:
+    """Every point joins the nearest candidate plane of its cell's neighbourhood.
+
+    Returns the (H, W) plane of each pixel (-1 none), the planes' inverse-depth fits (P, 3)
+    refitted from their points, and their point counts (P,).
+    """
+    height, width = points.shape[:2]
+    n_planes = clusters.n_planes
+    if not n_planes:
+        return (np.full((height, width), -1, dtype=np.int32), np.zeros((0, 3)),
+                np.zeros(0, dtype=np.int64))
+    plane_sums = np.zeros((n_planes, fits.sums.shape[1]))
+    has = clusters.plane >= 0
+    np.add.at(plane_sums, clusters.plane[has], fits.sums[has])
+    abc, _ = solve_sums(plane_sums)
+    cand = _cell_candidates(fits, clusters.plane, cfg.candidates)
+    point_plane = np.full((height, width), -1, dtype=np.int32)
+    sums = plane_sums
+    for _ in range(2):  # assign, refit from the assigned points, assign again
+        point_plane, sums = _kernels.assign_points(
+            points, fits.cell, fits.cols, fits.rows, cand, np.ascontiguousarray(abc),
+            cfg.point_inlier_m, cfg.point_inlier_max_m,
+        )
+        new_abc, ok = solve_sums(sums)
+        abc[ok] = new_abc[ok]
+    return point_plane, abc, sums[:, 0].astype(np.int64)
 
 
 def detect_planes(
@@ -426,8 +469,13 @@ def detect_planes(
         tv = config.tensor_voting
         spacing = np.maximum(fits.centroids[:, 2], 0.1) * cell / fx
         sigmas = np.maximum(tv.sigma_cells * spacing, tv.sigma_min_m)
-        voted = tensor_vote(fits.centroids, fits.normals, fits.counts.astype(np.float64),
-                            fits.is_stick, sigmas, tv)
+        counts = fits.counts.astype(np.float64)
+        # A voxel whose plane fits its points far better than stereo noise keeps its normal.
+        noise = tv.confident_residual_m * np.maximum(fits.centroids[:, 2], 0.1) ** 2
+        confidence = np.exp(-((fits.residual_m / noise) ** 2))
+        self_weights = counts * (tv.self_weight + tv.confident_self_weight * confidence)
+        voted = tensor_vote(fits.centroids, fits.normals, counts, fits.is_stick, sigmas, tv,
+                            self_weights)
         normals = voted.normals
         usable = ~voted.is_outlier & (fits.counts >= config.voxels.min_points)
     else:
@@ -441,33 +489,21 @@ def detect_planes(
     else:
         up_vec, source = prior_up, "imu"
 
-    clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg)
-
-    # ---- every point joins the nearest candidate plane of its cell's neighbourhood
-    n_planes = clusters.n_planes
-    if n_planes:
-        plane_sums = np.zeros((n_planes, fits.sums.shape[1]))
-        has = clusters.plane >= 0
-        np.add.at(plane_sums, clusters.plane[has], fits.sums[has])
-        abc, _ = solve_sums(plane_sums)
-        cand = _cell_candidates(fits, clusters.plane, cfg.candidates)
-        point_plane = np.full((height, width), -1, dtype=np.int32)
-        for _ in range(2):  # assign, refit from the assigned points, assign again
-            point_plane, sums = _kernels.assign_points(
-                points, cell, fits.cols, fits.rows, cand, np.ascontiguousarray(abc),
-                cfg.point_inlier_m, cfg.point_inlier_max_m,
-            )
-            new_abc, ok = solve_sums(sums)
-            abc[ok] = new_abc[ok]
+    # Cluster and assign; when the level planes' global fits correct the up vector by more
+    # than a fraction of a degree (a noisy IMU), cluster once more with the corrected one.
+    for _pass in range(2):
+        clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg)
+        point_plane, abc, p_count = _assign(points, fits, clusters, cfg)
         p_n, _ = plane_from_abc(abc)
-        p_count = sums[:, 0].astype(np.int64)
-        up_vec = _refined_up(up_vec, p_n, p_count, cfg)
-        if up_vec @ prior_up < 0:
-            up_vec = -up_vec
-        plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
-    else:
-        point_plane = np.full((height, width), -1, dtype=np.int32)
-        plane_cls = np.zeros(0, dtype=np.int64)
+        new_up = _refined_up(up_vec, points, point_plane, p_n, p_count, cfg)
+        if new_up @ prior_up < 0:
+            new_up = -new_up
+        moved = float(np.degrees(np.arccos(np.clip(new_up @ up_vec, -1.0, 1.0))))
+        up_vec = new_up
+        if moved < cfg.up_recluster_deg:
+            break
+    n_planes = clusters.n_planes
+    plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
     vox_cls = clusters.cls

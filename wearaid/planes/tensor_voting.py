@@ -77,6 +77,7 @@ def tensor_vote(
     is_stick: NDArray[np.bool_],
     sigmas: NDArray[np.float64],
     config: TensorVotingConfig,
+    self_weights: NDArray[np.float64] | None = None,
 ) -> VotedNormals:
     """Refine voxel normals by tensor voting among their centroids.
 
@@ -88,6 +89,9 @@ def tensor_vote(
     is_stick : (V,) bool, True where a normal is known, False for ball voters
     sigmas : (V,) float64, each voter's field scale in metres
     config : reach, neighbours, curvature weight, passes, outlier threshold
+    self_weights : (V,) weight of each voxel's own initial tensor in its sum (default
+        ``config.self_weight * weights``); a confident fit can hold its normal against its
+        neighbours' votes (a thin riser between two treads)
 
     Returns
     -------
@@ -100,12 +104,15 @@ def tensor_vote(
     voter, receiver = voting_pairs(centroids, config.reach_sigmas * sigmas,
                                    config.max_neighbours)
     current = np.ascontiguousarray(normals, dtype=np.float64)
+    own = np.ascontiguousarray(
+        config.self_weight * weights if self_weights is None else self_weights, dtype=np.float64
+    )
     stick = is_stick.copy()
     eigval = np.zeros((n_vox, 3))
     for _ in range(config.passes):
         total = _kernels.stick_ball_votes(
             voter, receiver, centroids, current, weights, stick, sigmas,
-            config.curvature_weight, config.self_weight,
+            config.curvature_weight, own,
         )
         vals, vecs = np.linalg.eigh(_sym_to_full(total))
         eigval = vals[:, ::-1]

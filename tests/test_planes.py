@@ -1,0 +1,265 @@
+"""The planar step detector: tensor voting on analytic inputs, clustering on exact geometry,
+the seed's measure, and the whole stage on analytic, simulated and real frames."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scenes import stepped_cloud
+
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
+from wearaid.cli import main
+from wearaid.config import CONFIG_DIR, load_config
+from wearaid.errors import DataError
+from wearaid.evaluate.planes import misclassification
+from wearaid.planes.config import PlanesConfig, TensorVotingConfig
+from wearaid.planes.detector import HORIZONTAL, VERTICAL, detect_planes
+from wearaid.planes.tensor_voting import tensor_vote
+from wearaid.planes.voxels import cell_size_px, fit_voxels
+
+CONFIG = load_config(CONFIG_DIR / "sim.yaml")
+TV = TensorVotingConfig()
+
+
+def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    cos = np.abs(np.sum(a * b, axis=-1)) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+    return np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+
+
+def _perturb(normals: NDArray[np.float64], sigma_deg: float, seed: int) -> NDArray[np.float64]:
+    rng = np.random.default_rng(seed)
+    noisy = normals + rng.normal(0.0, math.radians(sigma_deg), normals.shape)
+    return noisy / np.linalg.norm(noisy, axis=1, keepdims=True)
+
+
+def _floor_grid(n: int = 20, spacing: float = 0.05, z0: float = 2.0) -> NDArray[np.float64]:
+    xs, zs = np.meshgrid(np.arange(n) * spacing - n * spacing / 2, z0 + np.arange(n) * spacing)
+    return np.stack([xs.ravel(), np.full(xs.size, 1.5), zs.ravel()], axis=1)
+
+
+def test_noisy_plane_normals_tighten() -> None:
+    centroids = _floor_grid()
+    truth = np.tile([0.0, -1.0, 0.0], (len(centroids), 1))
+    noisy = _perturb(truth, 15.0, seed=1)
+    voted = tensor_vote(
+        centroids,
+        noisy,
+        np.ones(len(centroids)),
+        np.ones(len(centroids), bool),
+        np.full(len(centroids), 0.1),
+        TV,
+    )
+    before = np.median(_angle_deg(noisy, truth))
+    after = np.median(_angle_deg(voted.normals, truth))
+    assert before > 8.0
+    assert after < before / 3
+
+
+def test_right_angle_edge_is_kept() -> None:
+    # A floor (y = 1.5) meeting a wall (z = 3.0) that rises from it.
+    floor = _floor_grid(20, 0.05, 2.0)
+    floor = floor[floor[:, 2] < 3.0]
+    xs, ys = np.meshgrid(np.arange(20) * 0.05 - 0.5, 1.5 - np.arange(1, 16) * 0.05)
+    wall = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 3.0)], axis=1)
+    centroids = np.concatenate([floor, wall])
+    truth = np.concatenate(
+        [np.tile([0.0, -1.0, 0.0], (len(floor), 1)), np.tile([0.0, 0.0, -1.0], (len(wall), 1))]
+    )
+    noisy = _perturb(truth, 5.0, seed=2)
+    voted = tensor_vote(
+        centroids,
+        noisy,
+        np.ones(len(centroids)),
+        np.ones(len(centroids), bool),
+        np.full(len(centroids), 0.1),
+        TV,
+    )
+    err = _angle_deg(voted.normals, truth)
+    dist_to_edge = np.hypot(centroids[:, 2] - 3.0, centroids[:, 1] - 1.5)
+    away = dist_to_edge > 0.25
+    assert np.percentile(err[away], 95) < 4.0
+    near = dist_to_edge < 0.08
+    # The crease: junction saliency (λ2 - λ3) larger at the edge than on either face.
+    assert np.median(voted.junction_saliency[near]) > 3 * np.median(voted.junction_saliency[away])
+
+
+def test_isolated_outliers_get_low_saliency() -> None:
+    plane = _floor_grid()
+    rng = np.random.default_rng(3)
+    outliers = plane.mean(axis=0) + rng.uniform(-0.5, 0.5, (8, 3)) + np.array([0, -1.0, 0])
+    centroids = np.concatenate([plane, outliers])
+    normals = np.concatenate(
+        [
+            np.tile([0.0, -1.0, 0.0], (len(plane), 1)),
+            _perturb(np.tile([1.0, 0.0, 0.0], (8, 1)), 40.0, 4),
+        ]
+    )
+    voted = tensor_vote(
+        centroids,
+        normals,
+        np.ones(len(centroids)),
+        np.ones(len(centroids), bool),
+        np.full(len(centroids), 0.1),
+        TV,
+    )
+    assert voted.is_outlier[len(plane) :].all()
+    assert voted.is_outlier[: len(plane)].mean() < 0.05
+
+
+def test_stick_vote_follows_the_osculating_circle() -> None:
+    # One voter with normal +y at the origin, one receiver 20 degrees off its tangent plane.
+    theta = math.radians(20.0)
+    receiver = 0.1 * np.array([math.cos(theta), math.sin(theta), 0.0])
+    centroids = np.array([[0.0, 0.0, 0.0], receiver]) + np.array([0.0, 0.0, 5.0])
+    normals = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    cfg = dataclasses.replace(TV, passes=1, self_weight=0.0)
+    voted = tensor_vote(
+        centroids, normals, np.ones(2), np.array([True, False]), np.full(2, 0.1), cfg
+    )
+    expected = np.array([-math.sin(2 * theta), math.cos(2 * theta), 0.0])
+    assert _angle_deg(voted.normals[1:2], expected[None, :])[0] < 0.5
+    # Beyond 45 degrees no stick vote is cast: only the ball from the receiver reaches back.
+    steep = np.array([[0.0, 0.0, 5.0], [0.03, 0.09, 5.0]])
+    voted = tensor_vote(steep, normals, np.ones(2), np.array([True, False]), np.full(2, 0.1), cfg)
+    assert voted.eigenvalues[1, 0] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("method", ["ransac", "tensor_voting"])
+def test_exact_single_step_is_classified_and_measured(method: str) -> None:
+    points, labels, up, K = stepped_cloud([2.0], [0.15], noise_at_1m=0.0)
+    config = dataclasses.replace(CONFIG.planes, method=method)
+    model = detect_planes(points, config, up, K=K)
+    mis, n = misclassification(model.labels, labels, points)
+    assert n > 20000
+    assert mis < 0.06
+    heights = sorted(p.height_m for p in model.planes if p.cls == HORIZONTAL and p.n_points > 500)
+    assert heights[0] == pytest.approx(0.0, abs=0.005)
+    assert heights[-1] == pytest.approx(0.15, abs=0.01)
+    assert any(p.cls == VERTICAL for p in model.planes)
+    assert model.camera_height_m == pytest.approx(1.6, abs=0.01)
+
+
+def test_tensor_voting_beats_ransac_on_noisy_steps() -> None:
+    points, labels, up, K = stepped_cloud([2.2, 2.5], [0.16, 0.32], noise_at_1m=0.006, seed=5)
+    results = {}
+    for method in ("ransac", "tensor_voting"):
+        model = detect_planes(points, dataclasses.replace(CONFIG.planes, method=method), up, K=K)
+        results[method] = misclassification(model.labels, labels, points)[0]
+    assert results["tensor_voting"] < 0.12
+    assert results["tensor_voting"] <= results["ransac"]
+    # At the voxel level, the refined normals of the flat ground are much tighter.
+    cell = cell_size_px(points.shape[1], CONFIG.planes.voxels)
+    fits = fit_voxels(points, cell, CONFIG.planes.voxels)
+    ground = fits.is_stick & (fits.centroids[:, 2] < 2.0)
+    voted = tensor_vote(
+        fits.centroids,
+        fits.normals,
+        fits.counts.astype(np.float64),
+        fits.is_stick,
+        np.full(len(fits.counts), 0.15),
+        TV,
+    )
+    raw_err = np.median(_angle_deg(fits.normals[ground], up[None, :]))
+    tv_err = np.median(_angle_deg(voted.normals[ground], up[None, :]))
+    assert tv_err < raw_err / 2
+
+
+def test_up_is_estimated_without_an_imu() -> None:
+    points, _, up, K = stepped_cloud([3.0], [-0.15], pitch_deg=36.0, noise_at_1m=0.004, seed=6)
+    model = detect_planes(points, CONFIG.planes, None, K=K)
+    assert model.up_source == "estimated"
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 1.5
+    assert model.camera_height_m == pytest.approx(1.6, abs=0.03)
+
+
+def test_noisy_imu_up_is_corrected_by_the_ground() -> None:
+    points, _, up, K = stepped_cloud([3.0], [0.15], noise_at_1m=0.004, seed=7)
+    tilt = np.array(
+        [[1, 0, 0], [0, math.cos(0.05), -math.sin(0.05)], [0, math.sin(0.05), math.cos(0.05)]]
+    )
+    model = detect_planes(points, CONFIG.planes, tilt @ up, K=K)  # 2.9 degrees off
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.5
+
+
+def test_misclassification_counts_unassigned_points() -> None:
+    truth = np.array([[LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_HORIZONTAL, 0]], dtype=np.uint8)
+    predicted = np.array([[LABEL_HORIZONTAL, 0, LABEL_VERTICAL, LABEL_VERTICAL]], dtype=np.uint8)
+    points = np.ones((1, 4, 3), dtype=np.float32)
+    mis, n = misclassification(predicted, truth, points)
+    assert n == 3
+    assert mis == pytest.approx(2 / 3)
+    points[0, 2] = np.nan  # a point without a valid 3D point is not scored
+    assert misclassification(predicted, truth, points) == (0.5, 2)
+
+
+def test_bad_clouds_are_data_errors() -> None:
+    with pytest.raises(DataError, match="points: expected an \\(H, W, 3\\) array"):
+        detect_planes(np.zeros((10, 10), dtype=np.float32), PlanesConfig())
+    with pytest.raises(DataError, match="up: expected a finite non-zero 3-vector"):
+        detect_planes(
+            np.zeros((48, 64, 3), dtype=np.float32), PlanesConfig(), np.array([0.0, np.nan, 1.0])
+        )
+    empty = detect_planes(np.full((48, 64, 3), np.nan, dtype=np.float32), PlanesConfig())
+    assert empty.planes == []
+    assert not empty.labels.any()
+
+
+def test_eval_planes_scores_a_labelled_frame_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    points, labels, up, K = stepped_cloud([2.0], [0.15], noise_at_1m=0.003, seed=8)
+    path = tmp_path / "step.npz"
+    np.savez(path, points=points, labels=labels, up=up, K=K)
+    assert main(["eval", "planes", str(path), "--json", "--overlay", str(tmp_path / "ov")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    frame = report["frames"][0]
+    assert frame["name"] == "step"
+    assert 0.0 <= frame["tensor_voting"]["misclassification"] < 0.1
+    assert frame["ransac"]["planes"] >= 2
+    assert set(report["summary"]) >= {"ransac", "tensor_voting", "range_m"}
+    assert (tmp_path / "ov" / "step.png").is_file()
+
+
+def test_eval_planes_rejects_a_malformed_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "bad.npz"
+    np.savez(path, points=np.zeros((4, 4), dtype=np.float32))
+    assert main(["eval", "planes", str(path)]) == 1
+    assert "points: expected 3 dimensions" in capsys.readouterr().err
+
+
+def test_simulated_curb_heights(capsys: pytest.CaptureFixture[str]) -> None:
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    frame = next(scenario_frames(["curb_up"], CONFIG, [3.0], seed=0))
+    model, _ = run_method(frame, CONFIG, "tensor_voting")
+    assert misclassification(model.labels, frame.labels, frame.points)[0] < 0.08
+    level = [p for p in model.planes if p.cls == HORIZONTAL and p.n_points > 1000]
+    heights = sorted(p.height_m for p in level)
+    assert heights[0] == pytest.approx(0.0, abs=0.01)
+    assert any(abs(h - 0.15) < 0.02 for h in heights), heights
+
+
+def test_kinect_stairs(shared_data: Path, tmp_path: Path) -> None:
+    from wearaid.evaluate.frames import import_kinect_stairs, load_labelled_frame
+
+    paths = import_kinect_stairs(shared_data / "kinect2_stairs", tmp_path)
+    assert len(paths) == 2
+    for path in paths:
+        frame = load_labelled_frame(path)
+        assert frame.up is not None and frame.labels is not None and frame.points is not None
+        # The cloud's gravity: the camera looks down, so up has a negative y component.
+        assert frame.up[1] < -0.2
+        model = detect_planes(
+            frame.points, CONFIG.planes, frame.up, K=frame.K, expected_camera_height_m=1.0
+        )
+        mis, n = misclassification(model.labels, frame.labels, frame.points)
+        assert n > 50000
+        assert mis < 0.1
