@@ -154,6 +154,17 @@ class Renderer:
         self.sun_samples = _sun_disc(
             self.sun, math.radians(light.penumbra_deg), sim.render.shadow_samples
         )
+        self.components = np.ascontiguousarray(
+            np.vstack(
+                [
+                    self.normal.T,
+                    self.axis_u.T,
+                    self.axis_v.T,
+                    np.maximum(self.normal @ self.sun.astype(np.float32), 0.0)[None, :],
+                ]
+            ),
+            dtype=np.float32,
+        )
         # per shadow-casting block: corners, face planes, and how far the penumbra reaches
         self.casters = []
         for corners in self.scene.shadow_casters:
@@ -414,9 +425,11 @@ class Renderer:
         px = np.float32(origin[0]) + t * ddx
         py = np.float32(origin[1]) + t * ddy
         pz = np.float32(origin[2]) + t * ddz
-        normal = self.normal[fid]
-        tex_u = px * self.axis_u[fid, 0] + py * self.axis_u[fid, 1] + pz * self.axis_u[fid, 2]
-        tex_v = px * self.axis_v[fid, 0] + py * self.axis_v[fid, 1] + pz * self.axis_v[fid, 2]
+        comp = self.components  # per-face normal and texture axes, one contiguous row each
+        nx, ny, nz = comp[0][fid], comp[1][fid], comp[2][fid]
+        tex_u = px * comp[3][fid] + py * comp[4][fid] + pz * comp[5][fid]
+        tex_v = px * comp[6][fid] + py * comp[7][fid] + pz * comp[8][fid]
+        diffuse = comp[9][fid]
         n_faces = len(self.scene.faces)
         on_cyl = np.flatnonzero(fid >= n_faces)
         for j, cyl in enumerate(self.scene.cylinders):
@@ -425,10 +438,13 @@ class Renderer:
                 continue
             rx = (px[sel] - cyl.centre_xz[0]) / cyl.radius_m
             rz = (pz[sel] - cyl.centre_xz[1]) / cyl.radius_m
-            normal[sel] = np.stack([rx, np.zeros_like(rx), rz], axis=1)
+            nx[sel], ny[sel], nz[sel] = rx, 0.0, rz
             tex_u[sel] = np.arctan2(rx, rz) * np.float32(cyl.radius_m)
             tex_v[sel] = py[sel]
-        cos_view = np.abs(normal[:, 0] * ddx + normal[:, 1] * ddy + normal[:, 2] * ddz)
+            diffuse[sel] = np.maximum(
+                rx * np.float32(self.sun[0]) + rz * np.float32(self.sun[2]), 0
+            )
+        cos_view = np.abs(nx * ddx + ny * ddy + nz * ddz)
         ray_len = self.ray_len.reshape(-1)[idx]
         cos_view = np.maximum(cos_view / ray_len, _MIN_COS_INCIDENCE)
         footprint = t * ray_len / np.float32(self.f) / np.sqrt(cos_view)
@@ -438,8 +454,6 @@ class Renderer:
         albedo = atlas.sample(self.material[fid], tex_u, tex_v, level)
         macro_scale = np.float32(1.0 / sim.render.macro_texel_m)
         albedo *= sample_bilinear(macro_tile(seed), tex_u * macro_scale, tex_v * macro_scale)
-        sun = self.sun.astype(np.float32)
-        diffuse = np.maximum(normal @ sun, 0.0)
         lit = np.ones(idx.shape, np.float32)
         if sim.noise.shadows:
             lit = self._shade_factor(px, py, pz, seed)

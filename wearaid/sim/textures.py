@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
@@ -264,20 +264,38 @@ class TextureAtlas:
         u_m, v_m : (N,) surface coordinates, metres
         level : (N,) fractional pyramid level, log2(pixel footprint / texel)
         """
-        level = np.clip(level, 0.0, np.float32(self.levels - 1))
+        top = self.levels - 1
+        level = np.clip(level, 0.0, np.float32(top))
         lo = level.astype(np.int32)
         frac = level - lo
-        hi = np.minimum(lo + 1, self.levels - 1)
-        out = None
-        for lev, weight in ((lo, 1.0 - frac), (hi, frac)):
-            size, scale = self.sizes[lev], self.inv_texel[lev]
-            uu, vv = u_m * scale, v_m * scale
-            uu -= size * np.floor(uu / size)
-            vv -= size * np.floor(vv / size)
-            offset = self.offsets[material, lev]
-            values = _remap_flat(self.image, uu + offset[:, 0], vv + offset[:, 1])
-            out = weight * values if out is None else out + weight * values
-        return np.asarray(out, dtype=np.float32)
+        # every level tiles the same span of surface: wrap once, in metres
+        tile_m = np.float32(self.sizes[0] / self.inv_texel[0])
+        u_w = u_m - tile_m * np.floor(u_m * (1.0 / tile_m))
+        v_w = v_m - tile_m * np.floor(v_m * (1.0 / tile_m))
+        first = material * self.levels
+        out = np.zeros(u_m.shape, np.float32)
+        for lev, weight in ((lo, 1.0 - frac), (np.minimum(lo + 1, top), frac)):
+            scale = self.inv_texel[lev]
+            block = first + lev
+            x = u_w * scale + self.offsets_x[block]
+            y = v_w * scale + self.offsets_y[block]
+            out += weight * _remap_flat(self.image, x, y)
+        return out
+
+    @property
+    def offsets_x(self) -> NDArray[np.float32]:
+        """Column offsets of the blocks, flat by material * levels + level."""
+        return self._flat_offsets[0]
+
+    @property
+    def offsets_y(self) -> NDArray[np.float32]:
+        """Row offsets of the blocks, flat by material * levels + level."""
+        return self._flat_offsets[1]
+
+    @cached_property
+    def _flat_offsets(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        flat = self.offsets.reshape(-1, 2)
+        return np.ascontiguousarray(flat[:, 0]), np.ascontiguousarray(flat[:, 1])
 
 
 def _remap_flat(
