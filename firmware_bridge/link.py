@@ -44,6 +44,16 @@ from firmware_bridge.protocol import (
     encode_frame,
 )
 
+#: What a failing port raises. On POSIX, pyserial lets termios.error (not an OSError) out of
+#: flush() and reset_input_buffer() when the device vanishes mid-call.
+_PORT_ERRORS: tuple[type[Exception], ...] = (OSError, serial.SerialException)
+if sys.platform != "win32":
+    import termios
+
+    _PORT_ERRORS = (*_PORT_ERRORS, termios.error)
+#: What opening a port raises: the above, or ValueError for a malformed URL or setting.
+_OPEN_ERRORS: tuple[type[Exception], ...] = (*_PORT_ERRORS, ValueError)
+
 #: Longest a read blocks while an answer is awaited (the wait itself is ``ack_timeout_s``).
 _READ_POLL_S = 0.01
 #: A write that cannot drain for this long means the device is gone.
@@ -53,7 +63,7 @@ _EXCHANGE_MARGIN_S = 0.5
 
 
 def _close_port(port: serial.Serial) -> None:
-    with contextlib.suppress(OSError, serial.SerialException):
+    with contextlib.suppress(*_PORT_ERRORS):
         port.close()
     # pyserial's spy:// handler opens its ?file= log and never closes it (pyserial 3.5).
     output = getattr(getattr(port, "formatter", None), "output", None)
@@ -433,11 +443,11 @@ class BeltLink:
                 timeout=_READ_POLL_S,
                 write_timeout=_WRITE_TIMEOUT_S,
             )
-        except (OSError, ValueError, serial.SerialException) as exc:
+        except _OPEN_ERRORS as exc:
             raise _LostError(f"cannot open {self.url}: {exc}") from None
         self._port = port
         self._reader.reset()
-        with contextlib.suppress(OSError, serial.SerialException):
+        with contextlib.suppress(*_PORT_ERRORS):
             port.reset_input_buffer()
         reply = self._exchange(Hello(PROTOCOL_VERSION, 0, self.settings.host_id))
         if isinstance(reply, Nack):
@@ -503,7 +513,7 @@ class BeltLink:
             try:
                 port.write(frame)
                 port.flush()
-            except (OSError, serial.SerialException) as exc:
+            except _PORT_ERRORS as exc:
                 raise _LostError(f"write failed: {exc}") from None
             self.stats.frames_sent += 1
             reply = self._await_reply(port, seq)
@@ -533,7 +543,7 @@ class BeltLink:
                 return None
             try:
                 data = port.read(max(1, port.in_waiting))
-            except (OSError, serial.SerialException) as exc:
+            except _PORT_ERRORS as exc:
                 raise _LostError(f"read failed: {exc}") from None
             for item in self._reader.feed(data):
                 # Damaged answers and stale answers to earlier attempts are ignored: the

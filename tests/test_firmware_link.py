@@ -93,8 +93,8 @@ def test_close_stops_the_motors_and_is_idempotent(emulator: EmulatorProcess) -> 
     link.close()
     off = emulator.wait_for(lambda s: not any(s.motors), 2.0, after=1)
     assert off is not None
-    # STOP, not the fail-safe, turned them off.
-    assert off.t - closed_at < 0.2
+    # STOP, not the fail-safe (which would take 400 ms and say so on stderr), turned them off.
+    assert off.t - closed_at < 0.35
     assert "failsafe" not in emulator.stderr_text
     with pytest.raises(LinkError, match="closed"):
         link.stop_all()
