@@ -112,6 +112,22 @@ class Cylinder:
 
 
 @dataclass
+class ShadowCaster:
+    """A convex block that casts shadows on the scene.
+
+    Attributes
+    ----------
+    corners : (8, 3) float64, 0-3 bottom and 4-7 top, in order around
+    faces : the block's own faces (a convex block never shades itself beyond Lambert's law)
+    cylinder : index of its pole's mantle in Scene.cylinders, or -1
+    """
+
+    corners: NDArray[np.float64]
+    faces: list[Face]
+    cylinder: int = -1
+
+
+@dataclass
 class Scene:
     """Everything the renderer casts rays against.
 
@@ -119,13 +135,13 @@ class Scene:
     ----------
     faces : planar faces; face i has plane id i
     cylinders : pole mantles; a hit on cylinder j is stored with id len(faces) + j
-    box_casters : (corners (8, 3)) of convex solids that cast shadows (boxes, walls, overhangs,
-        poles' bounding boxes)
+    shadow_casters : convex blocks that cast shadows (boxes, walls, overhangs, and poles as their
+        bounding boxes)
     """
 
     faces: list[Face]
     cylinders: list[Cylinder]
-    shadow_casters: list[NDArray[np.float64]]
+    shadow_casters: list[ShadowCaster]
 
     def surface_height(self, x: float, z: float) -> float:
         """Height of the highest walkable surface at world (x, z) (the ground's when none)."""
@@ -317,7 +333,7 @@ class _Builder:
         self.ground_y = scenario.ground.height_m
         self.faces: list[Face] = []
         self.cylinders: list[Cylinder] = []
-        self.casters: list[NDArray[np.float64]] = []
+        self.casters: list[ShadowCaster] = []
         self.ground_holes: list[Hole] = []
         far = config.far_m
         g = self.ground_y
@@ -503,8 +519,9 @@ class _Builder:
             y=(obj.min[1], obj.max[1]),
         )
         bottom = isinstance(obj, Overhang) or obj.min[1] > self.ground_y + 1e-6
-        self.faces.extend(_block_faces(corners, obj.texture, self.config, bottom=bottom))
-        self.casters.append(corners)
+        faces = _block_faces(corners, obj.texture, self.config, bottom=bottom)
+        self.faces.extend(faces)
+        self.casters.append(ShadowCaster(corners, faces))
 
     def wall(self, obj: Wall) -> None:
         (ax, az), (bx, bz) = obj.start, obj.to
@@ -517,8 +534,9 @@ class _Builder:
         corners = np.array(
             [(x, base, z) for x, z in ring] + [(x, base + obj.height_m, z) for x, z in ring]
         )
-        self.faces.extend(_block_faces(corners, obj.texture, self.config, bottom=False))
-        self.casters.append(corners)
+        faces = _block_faces(corners, obj.texture, self.config, bottom=False)
+        self.faces.extend(faces)
+        self.casters.append(ShadowCaster(corners, faces))
 
     def pole(self, obj: Pole) -> None:
         base = self.ground_y if obj.base_m is None else obj.base_m
@@ -535,17 +553,16 @@ class _Builder:
             ],
             axis=1,
         )
-        self.add(cap, _UP, obj.texture)
+        cap_face = self.add(cap, _UP, obj.texture)
         r = obj.radius_m
-        self.casters.append(
-            _yawed_corners(
-                obj.at,
-                0.0,
-                (obj.at[0] - r, obj.at[0] + r),
-                (obj.at[1] - r, obj.at[1] + r),
-                y=(base, top),
-            )
+        corners = _yawed_corners(
+            obj.at,
+            0.0,
+            (obj.at[0] - r, obj.at[0] + r),
+            (obj.at[1] - r, obj.at[1] + r),
+            y=(base, top),
         )
+        self.casters.append(ShadowCaster(corners, [cap_face], len(self.cylinders) - 1))
 
 
 def build_scene(scenario: Scenario, config: SimRenderConfig) -> Scene:

@@ -166,10 +166,22 @@ class Renderer:
             dtype=np.float32,
         )
         # per shadow-casting block: corners, face planes, and how far the penumbra reaches
+        face_index = {id(face): i for i, face in enumerate(faces)}
         self.casters = []
-        for corners in self.scene.shadow_casters:
+        for caster in self.scene.shadow_casters:
+            corners = caster.corners
             reach = (float(corners[:, 1].max()) - self.lowest_y) / max(self.sun[1], 1e-3)
-            self.casters.append((corners, _box_planes(corners), 1.5 * self.tan_penumbra * reach))
+            own = [face_index[id(f)] for f in caster.faces]
+            if caster.cylinder >= 0:
+                own.append(n_f + caster.cylinder)
+            self.casters.append(
+                (
+                    corners,
+                    _box_planes(corners),
+                    1.5 * self.tan_penumbra * reach,
+                    np.array(own, np.int32),
+                )
+            )
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         r2 = ((xx - self.cx) ** 2 + (yy - self.cy) ** 2) / (self.cx**2 + self.cy**2)
         self.vignette = (1.0 - sim.noise.vignetting * r2).astype(np.float32)
@@ -356,6 +368,7 @@ class Renderer:
         self,
         idx: NDArray[np.intp],
         *,
+        hits_fid: NDArray[np.int32],
         px: NDArray[np.float32],
         py: NDArray[np.float32],
         pz: NDArray[np.float32],
@@ -371,7 +384,8 @@ class Renderer:
         w = self.size[1]
         rows, cols = idx // w, idx % w
         weight = np.float32(1.0 / len(self.sun_samples))
-        for corners, planes, margin in self.casters:
+        hit_ids = hits_fid
+        for corners, planes, margin, own in self.casters:
             volume = [corners]
             for sun in self.sun_samples:
                 drop = (corners[:, 1] - self.lowest_y) / sun[1]
@@ -380,7 +394,9 @@ class Renderer:
             if win is None:
                 continue
             r0, r1, c0, c1 = win
-            sel = np.flatnonzero((rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1))
+            sel = np.flatnonzero(
+                (rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1) & ~np.isin(hit_ids, own)
+            )
             if sel.size == 0:
                 continue
             # first the central ray against the block grown by the penumbra's reach: points it
@@ -457,7 +473,9 @@ class Renderer:
         lit = np.ones(idx.shape, np.float32)
         if sim.noise.shadows:
             lit = self._shade_factor(px, py, pz, seed)
-            self._object_shadows(idx, px=px, py=py, pz=pz, origin=origin, rot=rot, lit=lit)
+            self._object_shadows(
+                idx, hits_fid=fid, px=px, py=py, pz=pz, origin=origin, rot=rot, lit=lit
+            )
         radiance = np.float32(self.ambient) + np.float32(1.0 - self.ambient) * diffuse * lit
         image.reshape(-1)[idx] = np.float32(light.exposure) * albedo * radiance
         return image
