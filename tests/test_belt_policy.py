@@ -201,7 +201,12 @@ def test_config_errors_name_the_key_and_value() -> None:
 
 
 def test_shipped_yaml_matches_the_dataclass_defaults() -> None:
-    from wearaid.config import CONFIG_DIR, load_config
+    # Only the belt section: the other sections belong to other stages.
+    from wearaid.config import CONFIG_DIR, read_config_mapping
+    from wearaid.schema import build
 
-    assert load_config(CONFIG_DIR / "default.yaml").belt == BeltConfig()
-    assert load_config(CONFIG_DIR / "sim.yaml").belt == replace(BeltConfig(), port="emulator")
+    def belt_section(name: str) -> BeltConfig:
+        return build(BeltConfig, read_config_mapping(CONFIG_DIR / name)["belt"], "belt")
+
+    assert belt_section("default.yaml") == BeltConfig()
+    assert belt_section("sim.yaml") == replace(BeltConfig(), port="emulator")
