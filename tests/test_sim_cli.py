@@ -97,3 +97,18 @@ def test_walk_renders_every_nth_frame_with_a_table(
     distances = [row["nearest_distance_m"] for row in report["frames"]]
     assert distances[0] > distances[1]  # approaching the crate
     assert "frame 5/5" in captured.err
+
+
+def test_bench_times_every_nth_frame_of_each_walk(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    status = main(
+        ["sim", "bench", "pole", "ramp", "--every", "20", "--config", str(_config(tmp_path)),
+         "--json"]
+    )  # fmt: skip
+    assert status == 0
+    report = json.loads(capsys.readouterr().out)
+    # 8 s and 9 s walks at 5 fps: frames 0, 20 and 40 of each
+    assert [(r["scenario"], r["frames"]) for r in report["scenarios"]] == [("pole", 3), ("ramp", 3)]
+    assert report["overall"]["frames"] == 6 and report["overall"]["size"] == "160x120"
+    assert 0 < report["overall"]["median_ms"] <= report["overall"]["p90_ms"]

@@ -203,6 +203,65 @@ def _walk(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from wearaid.sim.render import render_frame
+    from wearaid.sim.scenario import builtin_scenario_names, load_scenario
+
+    if args.every < 1:
+        raise ConfigError(f"--every: expected an integer >= 1, got {args.every!r}")
+    config = _load_config(args.config)
+    sim = config.sim
+    names = args.scenarios or builtin_scenario_names()
+    rows = []
+    every_ms: list[float] = []
+    for k, name in enumerate(names):
+        scenario = load_scenario(name)
+        render_frame(scenario, 0.0, sim, sim.seed)  # builds the cached geometry and textures
+        count = int(scenario.walk.duration_s * sim.rig.fps + 1e-9) + 1
+        ms = []
+        for index in range(0, count, args.every):
+            t0 = time.perf_counter()
+            render_frame(scenario, index / sim.rig.fps, sim, sim.seed)
+            ms.append((time.perf_counter() - t0) * 1e3)
+        every_ms += ms
+        rows.append(
+            {
+                "scenario": scenario.name,
+                "frames": len(ms),
+                "median_ms": round(statistics.median(ms), 1),
+                "max_ms": round(max(ms), 1),
+            }
+        )
+        print(
+            f"\rbench: {k + 1}/{len(names)} {scenario.name:<24}",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+    print(file=sys.stderr)
+    ordered = sorted(every_ms)
+    overall = {
+        "frames": len(ordered),
+        "median_ms": round(statistics.median(ordered), 1),
+        "p90_ms": round(ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))], 1),
+        "size": f"{sim.rig.width_px}x{sim.rig.height_px}",
+    }
+    if args.json:
+        print(json.dumps({"scenarios": rows, "overall": overall}, indent=2))
+        return 0
+    print(f"{'scenario':<24} {'frames':>6} {'median_ms':>9} {'max_ms':>7}")
+    for row in rows:
+        print(
+            f"{row['scenario']:<24} {row['frames']:>6} {row['median_ms']:>9.1f} "
+            f"{row['max_ms']:>7.1f}"
+        )
+    print(
+        f"one stereo pair with truth at {overall['size']}: {overall['median_ms']} ms median, "
+        f"{overall['p90_ms']} ms 90th percentile over {overall['frames']} frames"
+    )
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``wearaid sim`` and its sub-commands."""
     sim = sub.add_parser("sim", help="the simulated eyepiece: scenarios rendered with truth")
@@ -229,3 +288,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     walk.add_argument("--every", type=int, default=1, help="keep every N-th frame (default 1)")
     walk.add_argument("--json", action="store_true", help="print the table as JSON")
     walk.set_defaults(func=_walk)
+
+    bench = sim_sub.add_parser("bench", help="time the renderer over walks (a benchmark)")
+    bench.add_argument("scenarios", nargs="*", help="scenario names or paths (default: all)")
+    bench.add_argument("--every", type=int, default=5, help="time every N-th frame (default 5)")
+    bench.add_argument("--config", help="config file (default: config/sim.yaml)")
+    bench.add_argument("--json", action="store_true", help="print the table as JSON")
+    bench.set_defaults(func=_bench)
