@@ -288,3 +288,18 @@ def test_ground_depth_matches_ray_plane_for_any_pose(
     rel = np.abs(frame.depth[ground] - t_ground[ground]) / t_ground[ground]
     assert np.max(rel) < 1e-4
     assert np.all(frame.labels[ground] == LABEL_HORIZONTAL)
+
+
+def test_patches_flush_with_the_ground_are_the_ground_plane() -> None:
+    sim = SimConfig()
+    frame = render_frame(load_scenario("crosswalk"), 0.0, sim, seed=0)
+    p = _world_points(frame, sim)
+    x, z = p[..., 0], p[..., 2]
+    central = np.abs(x) < 2.5
+    stripe = central & (((z > 3.05) & (z < 3.45)) | ((z > 4.05) & (z < 4.45)))
+    gap = central & (((z > 3.55) & (z < 3.95)) | ((z > 4.55) & (z < 4.95)))
+    assert stripe.sum() > 500 and gap.sum() > 500
+    assert float(frame.left[stripe].mean()) > 1.5 * float(frame.left[gap].mean())
+    # painted stripes are texture, not geometry: one plane, all horizontal
+    assert np.all(frame.planes[np.isfinite(frame.depth)] == 0)
+    assert np.all(frame.labels[np.isfinite(frame.depth)] == LABEL_HORIZONTAL)

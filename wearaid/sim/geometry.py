@@ -370,13 +370,23 @@ class _Builder:
         y: float,
         material: str,
         paint: tuple[float, float] | None,
+        plane_of: Face | None = None,
     ) -> None:
-        """A walkable horizontal rectangle, with a painted band ``paint`` = (z0, z1) inside it."""
+        """A walkable horizontal rectangle, with a painted band ``paint`` = (z0, z1) inside it.
+
+        ``plane_of``: a face this rectangle is coplanar with (a patch flush with the ground).
+        """
         if paint is None:
-            self.add(_rect(pivot, yaw, x, z=z, y_near=y), _UP, material, walkable=True)
+            self.add(
+                _rect(pivot, yaw, x, z=z, y_near=y),
+                _UP,
+                material,
+                walkable=True,
+                same_plane_as=plane_of,
+            )
             return
         cuts = sorted({z[0], z[1], *paint})
-        base: Face | None = None
+        base: Face | None = plane_of
         for za, zb in itertools.pairwise(cuts):
             if zb - za < 1e-9:
                 continue
@@ -398,7 +408,17 @@ class _Builder:
         w = obj.edge_paint_m
         raised = h > g
         top_paint = (obj.z[0], obj.z[0] + w) if w > 0 and raised else None
-        self.strip(pivot, yaw, obj.x, obj.z, y=h, material=obj.texture, paint=top_paint)
+        flush = abs(h - g) < 1e-9
+        self.strip(
+            pivot,
+            yaw,
+            obj.x,
+            obj.z,
+            y=h,
+            material=obj.texture,
+            paint=top_paint,
+            plane_of=self.ground if flush else None,
+        )
         self._sides(pivot, yaw, obj.x, obj.z, y_near_far=(h, h), material=side)
         if not raised:
             # a pit, or a patch of other material flush with the ground (no coplanar overlap)
