@@ -77,7 +77,7 @@ class LinkState(enum.StrEnum):
 
     #: HELLO done and the latest exchanges were answered first time.
     CONNECTED = "connected"
-    #: Still talking, but recent frames needed retries or were refused.
+    #: Still talking, but a recent frame needed retransmission (a NACK is an answer).
     DEGRADED = "degraded"
     #: No answer: the port is closed and being reopened with backoff.
     LOST = "lost"
@@ -521,18 +521,17 @@ class BeltLink:
                 continue
             if isinstance(reply, Nack) and reply.code is NackCode.BAD_CRC:
                 continue  # the belt saw our frame damaged: send it again at once
-            self._note_clean(message, reply)
+            self._note_answered(first_time=attempt == 0)
             return reply
         raise _LostError(f"no answer to {message.TYPE.name} after {attempts} attempts")
 
-    def _note_clean(self, message: Message, reply: Message) -> None:
-        if self.state is not LinkState.DEGRADED:
-            return
-        if isinstance(reply, Nack):
+    def _note_answered(self, first_time: bool) -> None:
+        """Count exchanges answered at the first attempt; enough in a row end a degradation."""
+        if not first_time:
             self._clean_in_a_row = 0
             return
         self._clean_in_a_row += 1
-        if self._clean_in_a_row >= self.settings.recover_after:
+        if self.state is LinkState.DEGRADED and self._clean_in_a_row >= self.settings.recover_after:
             self._set_state(LinkState.CONNECTED, "")
 
     def _await_reply(self, port: serial.Serial, seq: int) -> Message | None:
