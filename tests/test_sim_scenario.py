@@ -6,6 +6,7 @@ import copy
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from hypothesis import assume, given, settings
@@ -238,3 +239,32 @@ def test_any_non_number_is_rejected_naming_key_and_value(path: tuple[Any, ...], 
     text = _problems(data)
     assert f"{_path_text(path)}: expected" in text
     assert repr(value) in text
+
+
+_CHANGES_OF_LEVEL = {"step_up", "step_down", "stairs_up", "stairs_down", "drop_off"}
+
+
+@pytest.mark.parametrize("name", builtin_scenario_names())
+def test_expected_edges_lie_on_the_geometry(name: str) -> None:
+    """Each expected step's edge really changes the walkable height by what it says."""
+    from wearaid.sim.config import SimConfig
+    from wearaid.sim.walker import scene_of
+
+    scenario = load_scenario(name)
+    scene = scene_of(scenario, SimConfig())
+    start = np.array(scenario.walk.start)
+    for hazard in scenario.expect:
+        if hazard.type not in _CHANGES_OF_LEVEL:
+            continue
+        ends = [np.array(hazard.at)] + ([np.array(hazard.to)] if hazard.to is not None else [])
+        for point in [*ends, sum(ends) / len(ends)]:
+            ahead = (point - start) / np.linalg.norm(point - start)
+            before = scene.surface_height(*(point - 0.05 * ahead))
+            after = scene.surface_height(*(point + 0.05 * ahead))
+            if hazard.type.startswith("stairs"):
+                sign = 1.0 if hazard.type == "stairs_up" else -1.0
+                assert hazard.riser_m is not None
+                assert after - before == pytest.approx(sign * hazard.riser_m, abs=0.005)
+            else:
+                assert hazard.height_m is not None
+                assert after - before == pytest.approx(hazard.height_m, abs=0.005)
