@@ -293,6 +293,7 @@ class Faults:
     Attributes
     ----------
     drop : probability that an incoming frame is lost
+    drop_frames : incoming frames lost for sure, by number (1 = the first non-empty frame)
     corrupt : probability that one bit of an incoming frame is flipped
     delay_s : every answer is sent this late
     disconnect_after_s : close the pty and exit after this long (None: never)
@@ -302,6 +303,7 @@ class Faults:
     """
 
     drop: float = 0.0
+    drop_frames: frozenset[int] = frozenset()
     corrupt: float = 0.0
     delay_s: float = 0.0
     disconnect_after_s: float | None = None
@@ -316,9 +318,10 @@ class _FaultyLine:
         self._faults = faults
         self._rng = random.Random(faults.seed)
         self._partial = bytearray()
+        self._frames = 0
 
     def pass_through(self, data: bytes) -> bytes:
-        if not (self._faults.drop or self._faults.corrupt):
+        if not (self._faults.drop or self._faults.corrupt or self._faults.drop_frames):
             return data
         out = bytearray()
         for byte in data:
@@ -327,9 +330,15 @@ class _FaultyLine:
                 continue
             frame = self._partial.copy()
             self._partial.clear()
-            if len(frame) > 1 and self._rng.random() < self._faults.drop:
+            if len(frame) == 1:
+                out += frame  # an empty frame (the host's leading delimiter)
                 continue
-            if len(frame) > 1 and self._rng.random() < self._faults.corrupt:
+            self._frames += 1
+            if self._frames in self._faults.drop_frames:
+                continue
+            if self._rng.random() < self._faults.drop:
+                continue
+            if self._rng.random() < self._faults.corrupt:
                 at = self._rng.randrange(len(frame) - 1)
                 frame[at] ^= 1 << self._rng.randrange(8)
             out += frame
@@ -451,6 +460,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _frame_numbers(text: str) -> frozenset[int]:
+    try:
+        numbers = frozenset(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected frame numbers like 2,5, got {text!r}") from None
+    if any(n < 1 for n in numbers):
+        raise argparse.ArgumentTypeError(f"expected frame numbers >= 1, got {text!r}")
+    return numbers
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the emulator's options to ``parser``."""
     parser.add_argument(
@@ -470,6 +489,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--firmware-id", default="wearaid-emulator 0.1", help="sent in HELLO")
     parser.add_argument("--drop", type=float, default=0.0, help="probability to lose a frame")
+    parser.add_argument(
+        "--drop-frames",
+        type=_frame_numbers,
+        default=frozenset(),
+        metavar="N,M,...",
+        help="lose these incoming frames for sure (1 = the first)",
+    )
     parser.add_argument(
         "--corrupt", type=float, default=0.0, help="probability to flip a bit of a frame"
     )
@@ -507,6 +533,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     )
     faults = Faults(
         drop=args.drop,
+        drop_frames=args.drop_frames,
         corrupt=args.corrupt,
         delay_s=args.delay_ms * _MS,
         disconnect_after_s=args.disconnect_after,

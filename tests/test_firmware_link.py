@@ -251,3 +251,22 @@ def test_rebooted_firmware_is_greeted_again() -> None:
         assert emu.wait_for(lambda s: s.motors[6] == 81, 2.0) is not None
         reasons = list(link.stats.loss_reasons)
     assert len(reasons) == 1 and "NO_SESSION" in reasons[0]
+
+
+def test_one_lost_frame_degrades_the_link_and_clean_exchanges_restore_it() -> None:
+    # Frame 1 is HELLO, frame 2 our first SET: it is lost once and retransmitted.
+    with (
+        spawn_emulator(motors=MOTORS, extra_args=("--drop-frames", "2")) as emu,
+        BeltLink.open(emu.port) as link,
+    ):
+        link.set_motors([MotorSetting(0, 10)])
+        assert link.state is LinkState.DEGRADED
+        assert link.stats.retransmissions == 1
+        for value in range(11, 11 + link.settings.recover_after):
+            link.set_motors([MotorSetting(0, value)])
+        assert link.state is LinkState.CONNECTED
+        assert emu.wait_for(lambda s: s.motors[0] == 13, 2.0) is not None
+        log = emu.log
+    assert motor_values(log, 0)[:4] == [10, 11, 12, 13]
+    changes = [s for _, s in link.stats.state_changes]
+    assert changes[:3] == [LinkState.CONNECTED, LinkState.DEGRADED, LinkState.CONNECTED]
