@@ -57,6 +57,7 @@ depth:
   pre_filter_cap: 31
   speckle_window_size: 100
   speckle_range: 2
+  texture_threshold: 1.5
   mode: sgbm_3way
   min_range_m: 0.3
   max_range_m: 6.0
@@ -74,12 +75,47 @@ planes:
   prior_pitch_deg: 30.0
 
 hazards:
-  corridor_half_width_m: 0.6
+  ground:
+    expected_camera_height_m: 1.65
+    walkable_tilt_deg: 8.0
+    near_band_m: 0.6
+    min_points: 150
+    smoothing: 0.3
+  rules:
+    corridor_half_width_m: 0.6
+    max_range_m: 6.0
+    step_min_m: 0.04
+    step_max_m: 0.4
+    riser_max_m: 0.25
+    riser_tolerance_m: 0.04
+    tread_min_m: 0.18
+    tread_max_m: 0.6
+    edge_bin_m: 0.1
+    obstacle_min_height_m: 0.15
+    obstacle_noise_m: 0.012
+    obstacle_min_extent_m: 0.12
+    obstacle_min_vertical_share: 0.3
+    obstacle_max_height_m: 1.2
+    head_max_height_m: 2.1
+    head_clearance_m: 0.4
+    cell_m: 0.1
+    min_cell_points: 4
+    min_obstacle_points: 40
+    wall_min_width_m: 1.0
+    wall_min_height_m: 1.0
+    void_max_edge_m: 4.0
+    void_depth_m: 0.8
+    void_max_points: 30
+  tracking:
+    gate_m: 0.6
+    gate_per_m: 0.12
+    confirm_hits: 3
+    confirm_window: 6
+    hold_s: 1.2
+    position_gain: 0.5
+    velocity_gain: 0.2
+    max_speed_mps: 2.5
 
-# How hazards become sounds (wearaid/cues/config.py documents every key). Tune by ear with
-# `wearaid cues preview --hazard step_down --bearing 30 --distance 1.2 --out /tmp/p.wav` and
-# `wearaid cues demo --out /tmp/demo.wav`. Urgency level i applies within distances_m[i]; the
-# lists are parallel and rate, pitch and level must not fall as the hazard gets nearer.
 cues:
   max_concurrent: 2
   min_confidence: 0.5

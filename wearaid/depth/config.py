@@ -35,6 +35,11 @@ class DepthConfig:
     speckle_range: int = param(
         2, help="disparity variation inside one speckle blob", unit="px", min=0, max=64
     )
+    texture_threshold: float = param(
+        1.5, help="pixels whose window has a mean horizontal gradient below this are left "
+        "unknown (sky, blank walls: matching there is a guess); 0 disables",
+        unit="grey levels/px", min=0.0, max=100.0,
+    )
     mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
     min_range_m: float = param(
         0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0

@@ -136,6 +136,12 @@ class DepthStage:
         raw = np.asarray(self._matcher.compute(left, right))
         disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
         disp[raw <= self.config.min_disparity * 16] = np.nan
+        if self.config.texture_threshold > 0:
+            # Where there is no texture to match, SGBM still returns a (smoothed) guess.
+            grad = np.abs(np.asarray(cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3))) * 0.25
+            size = (self.config.block_size, self.config.block_size)
+            texture = np.asarray(cv2.boxFilter(grad, -1, size))
+            disp[texture < self.config.texture_threshold] = np.nan
         return disp
 
     def reproject(self, disparity: NDArray[np.float32]) -> NDArray[np.float32]:

@@ -1,4 +1,4 @@
-"""Settings of the hazard-interpretation layer."""
+"""Settings of the hazard-interpretation layer: ground tracking, rules, temporal tracking."""
 
 from __future__ import annotations
 
@@ -8,9 +8,101 @@ from wearaid.schema import param
 
 
 @dataclass(frozen=True)
-class HazardsConfig:
-    """Rules that turn planes into hazards."""
+class GroundConfig:
+    """Which level the walker stands on."""
 
-    corridor_half_width_m: float = param(
-        0.6, help="half width of the walking corridor", unit="m", min=0.1, max=3.0
+    expected_camera_height_m: float = param(1.65, help="eyepiece height above the ground before "
+                                            "any is seen", unit="m", min=0.3, max=2.5)
+    walkable_tilt_deg: float = param(8.0, help="a level plane tilted up to this is walkable (a "
+                                     "1:12 ramp is 4.8 deg)", unit="deg", min=1.0, max=20.0)
+    near_band_m: float = param(0.6, help="the ground is the walkable plane with most points "
+                               "within this of the nearest walkable point ahead", unit="m",
+                               min=0.1, max=3.0)
+    min_points: int = param(150, help="points a plane needs in the corridor to be the ground "
+                            "or a level", min=10, max=100000)
+    smoothing: float = param(0.3, help="weight of a new measurement of the camera height "
+                             "(exponential smoothing)", min=0.01, max=1.0)
+
+
+@dataclass(frozen=True)
+class RuleConfig:
+    """Geometric rules from the planar model to hazards of one frame."""
+
+    corridor_half_width_m: float = param(0.6, help="half width of the walking corridor",
+                                         unit="m", min=0.1, max=3.0)
+    max_range_m: float = param(6.0, help="hazards farther than this are not reported", unit="m",
+                               min=1.0, max=20.0)
+    step_min_m: float = param(0.04, help="smallest change of walkable height that is a step",
+                              unit="m", min=0.01, max=0.2)
+    step_max_m: float = param(0.40, help="largest step; a bigger fall is a drop-off, a bigger "
+                              "rise an obstacle", unit="m", min=0.1, max=1.0)
+    riser_max_m: float = param(0.25, help="largest riser within a flight of stairs", unit="m",
+                               min=0.05, max=0.5)
+    riser_tolerance_m: float = param(0.04, help="risers of one flight differ by at most this",
+                                     unit="m", min=0.005, max=0.2)
+    tread_min_m: float = param(0.18, help="shortest tread of a flight", unit="m", min=0.05,
+                               max=1.0)
+    tread_max_m: float = param(0.60, help="longest tread of a flight (a longer one ends it)",
+                               unit="m", min=0.1, max=3.0)
+    edge_bin_m: float = param(0.1, help="lateral bins in which a step's edge is traced",
+                              unit="m", min=0.02, max=0.5)
+    obstacle_min_height_m: float = param(0.15, help="points at least this above the ground "
+                                         "can be an obstacle", unit="m", min=0.03, max=1.0)
+    obstacle_noise_m: float = param(0.012, help="the obstacle threshold is at least this times "
+                                    "the squared depth (stereo noise)", unit="m/m^2", min=0.0,
+                                    max=0.2)
+    obstacle_min_extent_m: float = param(0.12, help="an obstacle's points span at least this "
+                                         "much height", unit="m", min=0.0, max=2.0)
+    obstacle_min_vertical_share: float = param(
+        0.3, help="share of an obstacle's points on upright surfaces (a far, noisy level is "
+        "mostly level)", min=0.0, max=1.0,
     )
+    obstacle_max_height_m: float = param(1.2, help="top of the obstacle band (a cane's reach)",
+                                         unit="m", min=0.5, max=2.0)
+    head_max_height_m: float = param(2.1, help="top of the head-level band", unit="m", min=1.5,
+                                     max=3.0)
+    head_clearance_m: float = param(0.4, help="a head obstacle needs free space from this height "
+                                    "up to the head band", unit="m", min=0.1, max=1.2)
+    cell_m: float = param(0.1, help="grid cell of the obstacle map", unit="m", min=0.02,
+                          max=0.5)
+    min_cell_points: int = param(4, help="points that make an obstacle map cell occupied",
+                                 min=1, max=1000)
+    min_obstacle_points: int = param(40, help="points an obstacle needs", min=1, max=100000)
+    wall_min_width_m: float = param(1.0, help="an obstacle this wide across the corridor and "
+                                    "tall is a wall", unit="m", min=0.3, max=10.0)
+    wall_min_height_m: float = param(1.0, help="height of a wall", unit="m", min=0.3, max=5.0)
+    void_max_edge_m: float = param(4.0, help="an edge nearer than this with nothing seen "
+                                   "beyond is a drop-off", unit="m", min=0.5, max=10.0)
+    void_depth_m: float = param(0.8, help="how far beyond an edge nothing must be seen",
+                                unit="m", min=0.2, max=5.0)
+    void_max_points: int = param(30, help="points allowed in the void beyond an edge", min=0,
+                                 max=100000)
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Hazards associated across frames into confirmed, steady tracks."""
+
+    gate_m: float = param(0.6, help="a detection joins a track within this distance (plus "
+                          "gate_per_m per metre of range)", unit="m", min=0.05, max=5.0)
+    gate_per_m: float = param(0.12, help="growth of the gate with distance", min=0.0, max=1.0)
+    confirm_hits: int = param(3, help="detections that confirm a track", min=1, max=100)
+    confirm_window: int = param(6, help="frames within which those detections must fall",
+                                min=1, max=200)
+    hold_s: float = param(1.2, help="a track unseen this long is dropped (it coasts until then)",
+                          unit="s", min=0.0, max=30.0)
+    position_gain: float = param(0.5, help="weight of a new detection's position", min=0.01,
+                                 max=1.0)
+    velocity_gain: float = param(0.2, help="weight of a new velocity estimate", min=0.0,
+                                 max=1.0)
+    max_speed_mps: float = param(2.5, help="fastest a hazard may seem to move (walker's pace "
+                                 "plus head motion)", unit="m/s", min=0.1, max=20.0)
+
+
+@dataclass(frozen=True)
+class HazardsConfig:
+    """The hazard layer."""
+
+    ground: GroundConfig = param(factory=GroundConfig, help="ground tracking")
+    rules: RuleConfig = param(factory=RuleConfig, help="per-frame rules")
+    tracking: TrackingConfig = param(factory=TrackingConfig, help="temporal tracking")

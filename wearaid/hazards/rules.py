@@ -1,0 +1,373 @@
+"""Rules from one frame's planar model to the hazards in it (the seed's future work).
+
+Everything is measured in the body frame *relative to the camera* (gravity up, z ahead), so a
+wrong camera-height estimate cannot shift a step's height: a step's rise is the difference of
+two measured levels. The walking corridor is the strip ``|x| <= corridor_half_width_m``.
+
+- Ground: the walkable level (a horizontal segment tilted no more than a ramp) that holds most
+  points just beyond the nearest walkable point ahead: the surface the next step lands on.
+- Steps and stairs: the other walkable levels in the corridor, ordered by distance, chained
+  from the ground while each rises (or falls) by a riser; one link is a step, two or more
+  regular links a flight of stairs. A first fall beyond ``step_max_m`` is a drop-off; so is an
+  edge beyond which nothing at all is seen where the ground would have to show.
+- Obstacles: points standing above the ground in the corridor, not on a walkable level nor on
+  a step's riser, gathered on a grid; wide and tall ones are walls. Head obstacles: points in
+  the head band with free space under them, which a cane passes beneath.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from wearaid.hazards.config import HazardsConfig, RuleConfig
+from wearaid.hazards.types import HazardType
+from wearaid.planes.detector import HORIZONTAL, VERTICAL, PlanarModel
+
+
+@dataclass(frozen=True)
+class GroundState:
+    """The tracked ground: the camera's height above it, and whether it has been seen."""
+
+    camera_height_m: float
+    seen: bool = False
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A hazard found in one frame, before tracking (body frame, nearest point x/z)."""
+
+    type: HazardType
+    x_m: float
+    z_m: float
+    height_m: float
+    extent_m: float
+    confidence: float
+    steps: int | None = None
+    riser_m: float | None = None
+    tread_m: float | None = None
+
+    @property
+    def distance_m(self) -> float:
+        """Horizontal distance from the body origin."""
+        return float(np.hypot(self.x_m, self.z_m))
+
+
+@dataclass(frozen=True)
+class _Level:
+    seg: int
+    rise_m: float  # height relative to the ground
+    z_near: float
+    z_far: float
+    count: int
+
+
+def _nearest_on_edge(
+    x: NDArray[np.float64], z: NDArray[np.float64], far: bool, cfg: RuleConfig
+) -> tuple[float, float, float]:
+    """Trace an edge across the corridor from a level's points: per lateral bin the nearest
+    (or, ``far``, the farthest) point; fit a line; return its point nearest the walker and the
+    width traced."""
+    bins = np.floor((x + cfg.corridor_half_width_m) / cfg.edge_bin_m).astype(np.int64)
+    xs, zs = [], []
+    for b in np.unique(bins):
+        sel = bins == b
+        if sel.sum() < 5:
+            continue
+        xs.append(float(np.median(x[sel])))
+        zs.append(float(np.percentile(z[sel], 95 if far else 5)))
+    if not xs:
+        zq = float(np.percentile(z, 95 if far else 5))
+        return 0.0, zq, 0.0
+    bx, bz = np.array(xs), np.array(zs)
+    if len(bx) >= 3 and np.ptp(bx) > 0.2:
+        slope, intercept = np.polyfit(bx, bz, 1)
+        # A robust second pass without the worst bins (occlusions, noise).
+        resid = np.abs(bz - (slope * bx + intercept))
+        keep = resid <= max(np.median(resid) * 3, 0.05)
+        if keep.sum() >= 3:
+            slope, intercept = np.polyfit(bx[keep], bz[keep], 1)
+        lo, hi = bx.min(), bx.max()
+        # Nearest point of the segment z = slope x + intercept, x in [lo, hi], to the origin.
+        x0 = float(np.clip(-slope * intercept / (1 + slope * slope), lo, hi))
+        return x0, float(slope * x0 + intercept), float(hi - lo)
+    i = int(np.argmin(np.hypot(bx, bz)))
+    return float(bx[i]), float(bz[i]), float(np.ptp(bx)) if len(bx) > 1 else 0.0
+
+
+def _chain(levels: list[_Level], upward: bool, cfg: RuleConfig) -> list[_Level]:
+    """Levels reached from the ground one riser at a time, nearest first."""
+    sign = 1.0 if upward else -1.0
+    cands = sorted((lv for lv in levels if sign * lv.rise_m >= cfg.step_min_m),
+                   key=lambda lv: lv.z_near)
+    chain: list[_Level] = []
+    current_rise, current_z = 0.0, -np.inf
+    for lv in cands:
+        step = sign * (lv.rise_m - current_rise)
+        limit = cfg.riser_max_m if chain else cfg.step_max_m
+        if lv.z_near < current_z - 0.05:
+            continue
+        if cfg.step_min_m <= step <= limit:
+            chain.append(lv)
+            current_rise, current_z = lv.rise_m, lv.z_near
+        elif not chain and step > cfg.step_max_m:
+            chain.append(lv)  # a fall (or rise) beyond a step: reported as such
+            break
+    return chain
+
+
+def detect_hazards(
+    model: PlanarModel, points: NDArray[np.float32], ground: GroundState,
+    config: HazardsConfig, K: NDArray[np.float64],
+) -> tuple[list[Observation], GroundState]:
+    """The hazards of one frame.
+
+    Parameters
+    ----------
+    model : the frame's planar model
+    points : (H, W, 3) float32, the cloud the model was built from (camera frame)
+    ground : the ground as tracked so far
+    config : the hazard settings
+    K : (3, 3) intrinsics of the cloud (to tell a void from an edge of the image)
+
+    Returns
+    -------
+    observations : the frame's hazards
+    ground : the updated ground state
+    """
+    cfg = config.rules
+    gcfg = config.ground
+    valid = np.isfinite(points).all(axis=2)
+    rel = points[valid].astype(np.float64) @ model.body_rotation.T  # y up, relative to camera
+    seg = model.plane_ids[valid]
+    label = model.labels[valid]
+    x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
+    corridor = (np.abs(x) <= cfg.corridor_half_width_m) & (z > 0) & (z <= cfg.max_range_m)
+    planes = model.planes
+    walkable = np.array(
+        [p.cls == HORIZONTAL and p.tilt_deg <= gcfg.walkable_tilt_deg for p in planes], bool
+    )
+
+    # ---- walkable levels in the corridor
+    levels_raw: list[tuple[int, NDArray[np.bool_]]] = []
+    c_seg = np.where(corridor, seg, -1)
+    if len(planes):
+        counts = np.bincount(c_seg[c_seg >= 0], minlength=len(planes))
+        for sid in np.flatnonzero(walkable & (counts >= gcfg.min_points)).tolist():
+            levels_raw.append((int(sid), c_seg == sid))
+    if not levels_raw:
+        return [], GroundState(ground.camera_height_m, False)
+    if ground.seen:
+        # The walker cannot have climbed onto something higher than a step since last frame.
+        reachable = [(sid, m) for sid, m in levels_raw
+                     if abs(-float(np.median(y[m])) - ground.camera_height_m)
+                     <= cfg.step_max_m + 0.05]
+        if not reachable:
+            return _obstacles_only(x, y, z, seg, label, corridor, walkable, ground, cfg)
+        candidates = reachable
+    else:
+        candidates = levels_raw
+    z_nearest = min(float(np.percentile(z[m], 2)) for _, m in candidates)
+    near_counts = [int((m & (z <= z_nearest + gcfg.near_band_m)).sum()) for _, m in candidates]
+    g_idx = int(np.argmax(near_counts))
+    g_seg, g_mask = candidates[g_idx]
+    g_near = g_mask & (z <= z_nearest + gcfg.near_band_m + 0.5)
+    ground_y = float(np.median(y[g_near])) if g_near.any() else float(np.median(y[g_mask]))
+    measured = -ground_y
+    if ground.seen and abs(measured - ground.camera_height_m) < cfg.step_min_m:
+        cam_h = ground.camera_height_m + gcfg.smoothing * (measured - ground.camera_height_m)
+    else:
+        cam_h = measured
+    new_ground = GroundState(cam_h, True)
+
+    levels = []
+    for sid, m in levels_raw:
+        rise = float(np.median(y[m])) - ground_y
+        levels.append(_Level(sid, 0.0 if sid == g_seg else rise,
+                             float(np.percentile(z[m], 5)), float(np.percentile(z[m], 95)),
+                             int(m.sum())))
+    # Merge levels split in two (side by side) at the same height.
+    merged: list[_Level] = []
+    for lv in sorted(levels, key=lambda lv: lv.z_near):
+        same = [i for i, o in enumerate(merged)
+                if abs(o.rise_m - lv.rise_m) < cfg.step_min_m / 2 and o.seg != g_seg]
+        if same and lv.seg != g_seg:
+            o = merged[same[0]]
+            merged[same[0]] = _Level(o.seg, (o.rise_m * o.count + lv.rise_m * lv.count)
+                                     / (o.count + lv.count), min(o.z_near, lv.z_near),
+                                     max(o.z_far, lv.z_far), o.count + lv.count)
+        else:
+            merged.append(lv)
+    others = [lv for lv in merged if lv.seg != g_seg]
+    g_level = next(lv for lv in merged if lv.seg == g_seg)
+
+    observations: list[Observation] = []
+    step_zones: list[tuple[float, float]] = []  # (edge z, top height) of accepted steps
+
+    # ---- steps and stairs, up then down
+    for upward in (True, False):
+        chain = _chain(others, upward, cfg)
+        if not chain:
+            continue
+        first = chain[0]
+        if upward:
+            m = np.isin(c_seg, [first.seg])
+            ex, ez, width = _nearest_on_edge(x[m], z[m], far=False, cfg=cfg)
+        else:
+            ex, ez, width = _nearest_on_edge(x[g_mask], z[g_mask], far=True, cfg=cfg)
+        rises = np.diff([0.0] + [lv.rise_m for lv in chain])
+        treads = np.diff([lv.z_near for lv in chain])
+        conf = float(np.clip(first.count / 1500.0, 0.2, 1.0))
+        regular = (
+            len(chain) >= 2
+            and np.ptp(rises) <= 2 * cfg.riser_tolerance_m
+            and np.all(np.abs(rises) <= cfg.riser_max_m)
+            and np.all((treads >= cfg.tread_min_m) & (treads <= cfg.tread_max_m))
+        )
+        if abs(first.rise_m) > cfg.step_max_m:
+            if not upward:
+                observations.append(Observation(HazardType.DROP_OFF, ex, ez, first.rise_m,
+                                                width, conf))
+            continue  # a rise beyond a step is left to the obstacle map
+        if regular:
+            kind = HazardType.STAIRS_UP if upward else HazardType.STAIRS_DOWN
+            observations.append(Observation(
+                kind, ex, ez, float(chain[-1].rise_m), width, conf, steps=len(chain),
+                riser_m=float(np.mean(np.abs(rises))), tread_m=float(np.mean(treads)),
+            ))
+        else:
+            kind = HazardType.STEP_UP if upward else HazardType.STEP_DOWN
+            observations.append(Observation(kind, ex, ez, first.rise_m, width, conf))
+        if upward:
+            for lv in chain if regular else chain[:1]:
+                step_zones.append((lv.z_near, lv.rise_m))
+
+    # ---- a void beyond the ground's edge: nothing seen where the ground would show
+    if not any(o.type in (HazardType.STEP_DOWN, HazardType.STAIRS_DOWN, HazardType.DROP_OFF)
+               for o in observations):
+        void = _void_drop_off(model, points.shape, K, cam_h, g_level, x, y, z, g_mask,
+                              corridor, ground_y, cfg)
+        if void is not None:
+            observations.append(void)
+
+    # ---- obstacles and head obstacles on a grid over the corridor
+    observations += _obstacles(x, y - ground_y, z, seg, label, corridor, walkable, step_zones,
+                               cfg)
+    return observations, new_ground
+
+
+def _obstacles_only(
+    x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64],
+    seg: NDArray[np.int32], label: NDArray[np.uint8], corridor: NDArray[np.bool_],
+    walkable: NDArray[np.bool_], ground: GroundState, cfg: RuleConfig,
+) -> tuple[list[Observation], GroundState]:
+    """No level the walker could be standing on is seen: obstacles from the tracked ground."""
+    rise = y + ground.camera_height_m
+    return _obstacles(x, rise, z, seg, label, corridor, walkable, [], cfg), GroundState(
+        ground.camera_height_m, False)
+
+
+def _void_drop_off(
+    model: PlanarModel, shape: tuple[int, ...], K: NDArray[np.float64], cam_h: float,
+    g_level: _Level, x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64],
+    g_mask: NDArray[np.bool_], corridor: NDArray[np.bool_], ground_y: float, cfg: RuleConfig,
+) -> Observation | None:
+    edge_z = g_level.z_far
+    if edge_z >= cfg.void_max_edge_m:
+        return None
+    beyond = corridor & (z > edge_z + 0.1) & (z < edge_z + cfg.void_depth_m)
+    if int(beyond.sum()) > cfg.void_max_points:
+        return None
+    # Something standing at the edge (a wall, a box) hides the ground: not a void.
+    standing = corridor & (np.abs(z - edge_z) < 0.4) & (y - ground_y > 0.15)
+    if int(standing.sum()) > cfg.void_max_points:
+        return None
+    # The ground beyond the edge must fall inside the image to be missed.
+    height, width = shape[:2]
+    probe = np.array([0.0, ground_y, edge_z + cfg.void_depth_m / 2])
+    cam = model.body_rotation.T @ probe
+    if cam[2] <= 0:
+        return None
+    u = K[0, 0] * cam[0] / cam[2] + K[0, 2]
+    v = K[1, 1] * cam[1] / cam[2] + K[1, 2]
+    if not (0 <= u < width and 0 <= v < height * 0.95):
+        return None
+    ex, ez, span = _nearest_on_edge(x[g_mask], z[g_mask], far=True, cfg=cfg)
+    return Observation(HazardType.DROP_OFF, ex, ez, -cam_h, span, 0.5)
+
+
+def _obstacles(
+    x: NDArray[np.float64], rise: NDArray[np.float64], z: NDArray[np.float64],
+    seg: NDArray[np.int32], label: NDArray[np.uint8], corridor: NDArray[np.bool_],
+    walkable: NDArray[np.bool_], step_zones: list[tuple[float, float]], cfg: RuleConfig,
+) -> list[Observation]:
+    """Obstacles (below the cane band's top) and head obstacles (above it, free beneath)."""
+    on_walkable = (seg >= 0) & walkable[np.maximum(seg, 0)] if len(walkable) else np.zeros(
+        len(seg), bool)
+    # Stereo noise lifts far points off the ground: the threshold grows with depth squared.
+    min_rise = np.maximum(cfg.obstacle_min_height_m, cfg.obstacle_noise_m * z**2)
+    candidate = corridor & ~on_walkable & (rise >= min_rise) & (rise <= cfg.head_max_height_m)
+    for edge_z, top in step_zones:  # a step's riser is part of the step
+        riser = (np.abs(z - edge_z) < 0.2) & (rise <= top + 0.06) & (label != HORIZONTAL)
+        candidate &= ~riser
+    if not candidate.any():
+        return []
+    n_x = int(np.ceil(2 * cfg.corridor_half_width_m / cfg.cell_m)) + 1
+    n_z = int(np.ceil(cfg.max_range_m / cfg.cell_m)) + 1
+    ix = np.clip(((x + cfg.corridor_half_width_m) / cfg.cell_m).astype(np.int64), 0, n_x - 1)
+    iz = np.clip((z / cfg.cell_m).astype(np.int64), 0, n_z - 1)
+    low = candidate & (rise < cfg.obstacle_max_height_m)
+    head = candidate & (rise >= cfg.obstacle_max_height_m)
+    under = corridor & (rise >= cfg.head_clearance_m) & (rise < cfg.obstacle_max_height_m)
+    grid_low = np.zeros((n_z, n_x), np.int64)
+    grid_head = np.zeros((n_z, n_x), np.int64)
+    grid_under = np.zeros((n_z, n_x), np.int64)
+    np.add.at(grid_low, (iz[low], ix[low]), 1)
+    np.add.at(grid_head, (iz[head], ix[head]), 1)
+    np.add.at(grid_under, (iz[under], ix[under]), 1)
+    out: list[Observation] = []
+    eight = np.ones((3, 3), bool)
+
+    occupied = grid_low >= cfg.min_cell_points
+    lab, n = ndimage.label(occupied, structure=eight)
+    cell_lab = lab[iz, ix]
+    for k in range(1, n + 1):
+        members = candidate & (cell_lab == k)
+        if members.sum() < cfg.min_obstacle_points:
+            continue
+        vertical = float(np.mean(label[members] == VERTICAL))
+        if np.ptp(rise[members]) < cfg.obstacle_min_extent_m or (
+            vertical < cfg.obstacle_min_vertical_share
+        ):
+            continue  # a blob at one height, or mostly level: noise or a far level, not a thing
+        dist = np.hypot(x[members], z[members])
+        i = int(np.argmin(dist))
+        top = float(np.percentile(rise[members], 98))
+        width = float(np.ptp(x[members]))
+        conf = float(np.clip(members.sum() / 400.0, 0.2, 1.0))
+        kind = (HazardType.WALL if width >= cfg.wall_min_width_m and top >= cfg.wall_min_height_m
+                and vertical > 0.5 else HazardType.OBSTACLE)
+        out.append(Observation(kind, float(x[members][i]), float(z[members][i]), top, width,
+                               conf))
+
+    hanging = (grid_head >= cfg.min_cell_points) & (grid_under < cfg.min_cell_points)
+    # A hanging cell next to an obstacle's cells is that obstacle's upper part (a pole).
+    hanging &= ~ndimage.binary_dilation(occupied, structure=eight)
+    lab, n = ndimage.label(hanging, structure=eight)
+    cell_lab = lab[iz, ix]
+    for k in range(1, n + 1):
+        members = head & (cell_lab == k)
+        if members.sum() < cfg.min_obstacle_points or (
+            np.mean(label[members] == VERTICAL) < cfg.obstacle_min_vertical_share
+        ):
+            continue
+        dist = np.hypot(x[members], z[members])
+        i = int(np.argmin(dist))
+        bottom = float(np.percentile(rise[members], 5))
+        conf = float(np.clip(members.sum() / 300.0, 0.2, 1.0))
+        out.append(Observation(HazardType.HEAD_OBSTACLE, float(x[members][i]),
+                               float(z[members][i]), bottom, float(np.ptp(x[members])), conf))
+    return out

@@ -1,0 +1,185 @@
+"""Hazards associated across frames into tracks with stable ids, confirmed and held.
+
+A detection joins the nearest live track of the same family (a step may become a flight of
+stairs as more treads come into view; a step down may turn out to be a drop-off) within a gate
+that grows with distance. A track is reported once it has been detected ``confirm_hits`` times
+within ``confirm_window`` frames, and keeps being reported, its position predicted from its
+velocity in the body frame, until it has gone unseen for ``hold_s``: a step right in front of
+the walker has left the camera's view but is still there. The state is an explicit object.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field, replace
+
+from wearaid.hazards.config import TrackingConfig
+from wearaid.hazards.rules import Observation
+from wearaid.hazards.types import Hazard, HazardType
+from wearaid.planes.geometry import bearing_deg
+
+#: Hazard types that may turn into one another as a walker approaches.
+FAMILY: dict[HazardType, str] = {
+    HazardType.STEP_UP: "up",
+    HazardType.STAIRS_UP: "up",
+    HazardType.STEP_DOWN: "down",
+    HazardType.STAIRS_DOWN: "down",
+    HazardType.DROP_OFF: "down",
+    HazardType.OBSTACLE: "obstacle",
+    HazardType.WALL: "obstacle",
+    HazardType.HEAD_OBSTACLE: "head",
+}
+
+
+@dataclass(frozen=True)
+class Track:
+    """One hazard followed over time (body frame)."""
+
+    id: int
+    family: str
+    x_m: float
+    z_m: float
+    vx_mps: float
+    vz_mps: float
+    height_m: float
+    extent_m: float
+    confidence: float
+    first_seen_s: float
+    last_seen_s: float
+    last_update_s: float
+    hit_frames: tuple[int, ...]
+    types: tuple[HazardType, ...]
+    steps: int | None = None
+    riser_m: float | None = None
+    tread_m: float | None = None
+    confirmed: bool = False
+
+    @property
+    def type(self) -> HazardType:
+        """The type seen most often lately (the more severe one on a tie)."""
+        counts = Counter(self.types[-5:])
+        best = max(counts.values())
+        tied = [t for t in counts if counts[t] == best]
+        severity = [HazardType.DROP_OFF, HazardType.STAIRS_DOWN, HazardType.STEP_DOWN,
+                    HazardType.STAIRS_UP, HazardType.STEP_UP, HazardType.HEAD_OBSTACLE,
+                    HazardType.WALL, HazardType.OBSTACLE]
+        return min(tied, key=severity.index)
+
+
+@dataclass(frozen=True)
+class TrackerState:
+    """All live tracks, the frame counter and the next track id."""
+
+    tracks: tuple[Track, ...] = ()
+    frame: int = 0
+    next_id: int = 1
+    last_t_s: float | None = field(default=None)
+
+
+def _predict(track: Track, t_s: float) -> Track:
+    dt = max(0.0, t_s - track.last_update_s)
+    return replace(track, x_m=track.x_m + track.vx_mps * dt, z_m=track.z_m + track.vz_mps * dt,
+                   last_update_s=t_s)
+
+
+def update_tracks(
+    state: TrackerState, observations: list[Observation], t_s: float, config: TrackingConfig
+) -> tuple[TrackerState, list[Hazard]]:
+    """Advance the tracker by one frame at source time ``t_s``.
+
+    Returns the new state and the confirmed hazards to report, nearest first.
+    """
+    frame = state.frame + 1
+    tracks = [_predict(tr, t_s) for tr in state.tracks]
+    used: set[int] = set()
+    next_id = state.next_id
+    # Greedy association, nearest pairs first.
+    pairs = []
+    for oi, ob in enumerate(observations):
+        for ti, tr in enumerate(tracks):
+            if FAMILY[ob.type] != tr.family:
+                continue
+            d = math.hypot(ob.x_m - tr.x_m, ob.z_m - tr.z_m)
+            if d <= config.gate_m + config.gate_per_m * ob.distance_m:
+                pairs.append((d, oi, ti))
+    pairs.sort()
+    matched_obs: set[int] = set()
+    for _, oi, ti in pairs:
+        if oi in matched_obs or ti in used:
+            continue
+        matched_obs.add(oi)
+        used.add(ti)
+        tracks[ti] = _absorb(tracks[ti], observations[oi], t_s, frame, config)
+    for oi, ob in enumerate(observations):
+        if oi in matched_obs:
+            continue
+        tracks.append(Track(
+            id=next_id, family=FAMILY[ob.type], x_m=ob.x_m, z_m=ob.z_m, vx_mps=0.0,
+            vz_mps=0.0, height_m=ob.height_m, extent_m=ob.extent_m, confidence=ob.confidence,
+            first_seen_s=t_s, last_seen_s=t_s, last_update_s=t_s, hit_frames=(frame,),
+            types=(ob.type,), steps=ob.steps, riser_m=ob.riser_m, tread_m=ob.tread_m,
+            confirmed=config.confirm_hits <= 1,
+        ))
+        next_id += 1
+    alive = []
+    for tr in tracks:
+        unseen = t_s - tr.last_seen_s
+        if unseen > config.hold_s or tr.z_m < -0.5:
+            continue
+        if not tr.confirmed and frame - tr.hit_frames[0] >= config.confirm_window:
+            continue  # never confirmed in time: noise
+        alive.append(replace(tr, confidence=tr.confidence * 0.9) if unseen > 0 else tr)
+    hazards = [_report(tr) for tr in alive if tr.confirmed]
+    hazards.sort(key=lambda h: h.distance_m)
+    return TrackerState(tuple(alive), frame, next_id, t_s), hazards
+
+
+def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: TrackingConfig) -> Track:
+    dt = t_s - track.last_seen_s
+    g = cfg.position_gain
+    x = track.x_m + g * (ob.x_m - track.x_m)
+    z = track.z_m + g * (ob.z_m - track.z_m)
+    vx, vz = track.vx_mps, track.vz_mps
+    if dt > 1e-3:
+        # Velocity from the raw detection against the track's position at its last sighting.
+        raw_vx = (ob.x_m - (track.x_m - track.vx_mps * (t_s - track.last_seen_s))) / dt
+        raw_vz = (ob.z_m - (track.z_m - track.vz_mps * (t_s - track.last_seen_s))) / dt
+        vx += cfg.velocity_gain * (raw_vx - vx)
+        vz += cfg.velocity_gain * (raw_vz - vz)
+        speed = math.hypot(vx, vz)
+        if speed > cfg.max_speed_mps:
+            vx, vz = vx * cfg.max_speed_mps / speed, vz * cfg.max_speed_mps / speed
+    hits = (*(f for f in track.hit_frames if frame - f < cfg.confirm_window), frame)
+    confirmed = track.confirmed or len(hits) >= cfg.confirm_hits
+    steps = track.steps
+    if ob.steps is not None:
+        steps = max(steps or 0, ob.steps)
+    return replace(
+        track, x_m=x, z_m=z, vx_mps=vx, vz_mps=vz,
+        height_m=track.height_m + g * (ob.height_m - track.height_m),
+        extent_m=max(track.extent_m * 0.9, ob.extent_m),
+        confidence=min(1.0, track.confidence + 0.3 * ob.confidence),
+        last_seen_s=t_s, hit_frames=hits, types=(*track.types[-9:], ob.type), steps=steps,
+        riser_m=ob.riser_m if ob.riser_m is not None else track.riser_m,
+        tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
+    )
+
+
+def _report(track: Track) -> Hazard:
+    kind = track.type
+    stairs = kind in (HazardType.STAIRS_UP, HazardType.STAIRS_DOWN)
+    return Hazard(
+        type=kind,
+        distance_m=math.hypot(track.x_m, track.z_m),
+        bearing_deg=float(bearing_deg(track.x_m, track.z_m)),
+        height_m=track.height_m,
+        extent_m=track.extent_m,
+        confidence=track.confidence,
+        track_id=track.id,
+        first_seen_s=track.first_seen_s,
+        last_seen_s=track.last_seen_s,
+        steps=track.steps if stairs else None,
+        riser_m=track.riser_m if stairs else None,
+        tread_m=track.tread_m if stairs else None,
+    )

@@ -1,0 +1,129 @@
+"""One frame through every vision stage: depth, planes, hazards and tracking.
+
+The same code serves the daemon (a stream from a camera) and the evaluations (rendered walks,
+recordings, labelled frames). :func:`process_frame` is a pure function of the frame, the
+stages' settings and the explicit :class:`StreamState`; :class:`Pipeline` holds that state for
+a stream.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.capture.base import StereoFrame
+from wearaid.config import Config
+from wearaid.depth.calibration import StereoCalibration
+from wearaid.depth.stereo import DepthResult, DepthStage
+from wearaid.hazards.rules import GroundState, Observation, detect_hazards
+from wearaid.hazards.tracking import TrackerState, update_tracks
+from wearaid.hazards.types import Hazard
+from wearaid.planes.detector import PlanarModel, detect_planes
+
+#: The stages, in order, whose times every result reports.
+STAGES = ("rectify", "disparity", "cloud", "normals", "tensor_voting", "clustering", "hazards")
+
+
+@dataclass(frozen=True)
+class StreamState:
+    """What lives across frames: the tracked ground and the hazard tracks."""
+
+    ground: GroundState
+    tracker: TrackerState = field(default_factory=TrackerState)
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """Everything one frame produced.
+
+    Attributes
+    ----------
+    index, t_s, source_t_s : the frame's counter, capture time (monotonic) and source time
+    depth : the depth stage's output
+    model : the planar model
+    observations : this frame's hazards before tracking
+    hazards : the confirmed, tracked hazards to report now
+    up_source : where the up vector came from ("imu" or "estimated")
+    timings_ms : per stage (see STAGES) and "total"
+    """
+
+    index: int
+    t_s: float
+    source_t_s: float
+    depth: DepthResult
+    model: PlanarModel
+    observations: list[Observation]
+    hazards: list[Hazard]
+    up_source: str
+    timings_ms: dict[str, float]
+
+
+def initial_state(config: Config) -> StreamState:
+    """The state before the first frame."""
+    return StreamState(GroundState(config.hazards.ground.expected_camera_height_m))
+
+
+def process_frame(
+    frame: StereoFrame, depth_stage: DepthStage, config: Config, state: StreamState,
+    up: NDArray[np.float64] | None = None,
+) -> tuple[FrameResult, StreamState]:
+    """Run one frame through depth, planes, hazards and tracking.
+
+    Parameters
+    ----------
+    frame : the stereo pair (its ``up`` is used unless ``up`` is given)
+    depth_stage : the calibrated depth stage of the frame's camera
+    config : all settings
+    state : the stream's state before this frame
+
+    Returns
+    -------
+    The frame's result and the stream's new state.
+    """
+    t0 = time.perf_counter()
+    depth = depth_stage.process(frame.left, frame.right)
+    gravity = up if up is not None else frame.up
+    expected_h = state.ground.camera_height_m
+    model = detect_planes(depth.points, config.planes, gravity, K=depth.K,
+                          expected_camera_height_m=expected_h)
+    t1 = time.perf_counter()
+    observations, ground = detect_hazards(model, depth.points, state.ground, config.hazards,
+                                          depth.K)
+    tracker, hazards = update_tracks(state.tracker, observations, frame.source_t_s,
+                                     config.hazards.tracking)
+    t2 = time.perf_counter()
+    timings = {**depth.timings_ms, **model.timings_ms, "hazards": (t2 - t1) * 1e3,
+               "total": (t2 - t0) * 1e3}
+    result = FrameResult(
+        index=frame.index, t_s=frame.t_s, source_t_s=frame.source_t_s, depth=depth, model=model,
+        observations=observations, hazards=hazards, up_source=model.up_source,
+        timings_ms=timings,
+    )
+    return result, StreamState(ground, tracker)
+
+
+class Pipeline:
+    """The vision stages of one camera, with the state of its stream."""
+
+    def __init__(self, calibration: StereoCalibration, config: Config) -> None:
+        self.config = config
+        self.depth_stage = DepthStage(calibration, config.depth)
+        self.state = initial_state(config)
+
+    def process(self, frame: StereoFrame, up: NDArray[np.float64] | None = None) -> FrameResult:
+        """Process the stream's next frame."""
+        result, self.state = process_frame(frame, self.depth_stage, self.config, self.state, up)
+        return result
+
+    def reconfigure(self, config: Config) -> None:
+        """Take new settings; the stream's state (ground, tracks) carries over."""
+        if config.depth != self.config.depth:
+            self.depth_stage = DepthStage(self.depth_stage.calibration, config.depth)
+        self.config = config
+
+    def reset(self) -> None:
+        """Forget the stream (a new walk)."""
+        self.state = initial_state(self.config)
