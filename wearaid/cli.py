@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "wearaid.capture.cli",
     "wearaid.cues.cli",
     "wearaid.belt.cli",
+    "wearaid.bench.cli",
 )
 
 # A string: argparse._SubParsersAction is generic only in the stubs, not at runtime (3.11).
