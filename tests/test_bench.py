@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -235,9 +236,32 @@ def test_latency_is_found_in_a_daemon_summary() -> None:
 
 
 @pytest.mark.skipif(run_parser() is not None, reason="`wearaid run` exists: see benchmarks/run")
-def test_daemon_latency_is_reported_unavailable_without_the_daemon(tmp_path: object) -> None:
+def test_daemon_latency_is_reported_unavailable_without_the_daemon() -> None:
     messages: list[str] = []
     report = daemon_latency(CONFIG_DIR / "sim.yaml", "curb_down", 2.0, messages.append)
     assert report["available"] is False
     assert "`wearaid run`" in report["reason"] and "not registered" in report["reason"]
     assert "p99_ms" not in report
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(run_parser() is None, reason="`wearaid run` (the daemon) is not registered")
+def test_daemon_latency_comes_from_the_daemons_summary(tmp_path: Path) -> None:
+    messages: list[str] = []
+    report = daemon_latency(
+        CONFIG_DIR / "sim.yaml", "box_obstacle", 3.0, messages.append, out_dir=tmp_path
+    )
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert messages and "run --out" in messages[0]
+    if not report["available"]:  # a walk without a cue has no latency, and says so
+        assert summary["frame_to_cue_ms"]["n"] == 0
+        assert "no cue" in report["reason"]
+        return
+    cue = summary["frame_to_cue_ms"]
+    assert (report["p50_ms"], report["p99_ms"], report["max_ms"]) == (
+        cue["p50"],
+        cue["p99"],
+        cue["max"],
+    )
+    assert 0.0 < report["p50_ms"] <= report["p99_ms"] <= report["max_ms"]
+    assert report["cues"] == cue["n"] >= 1

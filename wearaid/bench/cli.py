@@ -92,6 +92,11 @@ def _bench(args: argparse.Namespace) -> int:
         report["daemon"] = _daemon(args, config_path)
     if args.all or args.peer:
         report["peer"] = _peer(args, config)
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        _progress(f"wrote {out}")
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
@@ -153,12 +158,23 @@ def _print_daemon(daemon: dict[str, Any]) -> None:
     if not daemon["available"]:
         print(f"daemon frame-to-cue latency: unavailable ({daemon['reason']})")
         return
+    cues = daemon.get("cues")
     print(
-        f"daemon frame-to-cue latency ({daemon['scenario']}, {daemon['duration_s']:g} s walk): "
+        f"daemon frame-to-cue latency ({daemon['scenario']}, {daemon['duration_s']:g} s walk, "
+        f"{'?' if cues is None else int(cues)} cues): "
         f"p50 {_fmt(daemon['p50_ms'])} ms, p99 {_fmt(daemon['p99_ms'])} ms, max "
         f"{_fmt(daemon['max_ms'])} ms; target p99 "
         f"{_target(daemon['p99_ms'], TARGET_DAEMON_P99_MS)}"
     )
+    summary = daemon.get("summary", {})
+    hazards = summary.get("frame_to_hazards_ms")
+    if isinstance(hazards, dict) and hazards.get("p50") is not None:
+        print(
+            f"daemon frame-to-hazards: p50 {_fmt(hazards['p50'])} ms, p99 "
+            f"{_fmt(hazards['p99'])} ms, max {_fmt(hazards['max'])} ms; frames processed "
+            f"{summary.get('frames_processed', '?')}, dropped as stale "
+            f"{summary.get('frames_dropped', '?')}"
+        )
 
 
 def _print_peer(peer: dict[str, Any], print_table: Any) -> None:
@@ -258,4 +274,7 @@ def register(sub: Subparsers) -> None:
     )
     bench.add_argument("--config", help="config file (default config/sim.yaml)")
     bench.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    bench.add_argument(
+        "--out", metavar="PATH", help="also write the JSON report to this file (tables still print)"
+    )
     bench.set_defaults(func=_bench)

@@ -44,9 +44,10 @@ def _options(parser: argparse.ArgumentParser) -> set[str]:
 
 
 def find_latency(summary: Any, _under_latency: bool = False) -> dict[str, float] | None:
-    """The first mapping with p50, p99 and max under a key that names latency.
+    """The first mapping with p50, p99 and max under a key that names latency or frame-to-cue.
 
-    The mapping may sit directly under such a key (``"frame_to_cue_latency_ms": {...}``) or
+    The mapping may sit directly under such a key (``"frame_to_cue_ms": {...}``, as
+    ``wearaid run`` writes it) or
     deeper inside one (``"latency": {"frame_to_cue_ms": {...}}``); keys that name cues are
     searched first. Figures elsewhere (stage timings) are not latency and are ignored.
     """
@@ -57,7 +58,8 @@ def find_latency(summary: Any, _under_latency: bool = False) -> dict[str, float]
         value = summary[key]
         if not isinstance(value, Mapping):
             continue
-        under = _under_latency or "latency" in str(key).lower()
+        name = str(key).lower()
+        under = _under_latency or "latency" in name or "frame_to_cue" in name
         if under:
             figures = _figures(value)
             if figures is not None:
@@ -153,6 +155,15 @@ def daemon_latency(
             }
         summary = json.loads(summary_path.read_text())
     figures = find_latency(summary)
+    cue_block = summary.get("frame_to_cue_ms") if isinstance(summary, Mapping) else None
+    if figures is None and isinstance(cue_block, Mapping) and cue_block.get("n") == 0:
+        return {
+            "available": False,
+            "command": command,
+            "summary": summary,
+            "reason": f"`wearaid run` gave no cue on {scenario!r} in {duration_s:g} s: "
+            "no frame-to-cue latency to report (choose a walk with hazards)",
+        }
     if figures is None:
         return {
             "available": False,
@@ -170,4 +181,5 @@ def daemon_latency(
         "command": command,
         "scenario": scenario,
         "duration_s": duration_s,
+        "summary": summary,
     }
