@@ -420,3 +420,22 @@ belt:
     head_obstacle: {pulses: 4, duty: 0.3, period_scale: 0.6, intensity_scale: 1.0, repeat_interval_s: 2.0}
     wall: {pulses: 1, duty: 0.8, period_scale: 1.5, intensity_scale: 0.6, repeat_interval_s: 3.0}
   vision_offline: {intensity: 0.5, on_s: 0.6, off_s: 0.4, pulses: 2, repeat_interval_s: 5.0}
+
+daemon:
+  frame_wait_s: 0.05
+  vision_timeout_s: 1.0
+  camera_retry_initial_s: 0.5
+  camera_retry_max_s: 8.0
+  audio_retry_initial_s: 0.5
+  audio_retry_max_s: 8.0
+  belt_retry_initial_s: 0.5
+  belt_retry_max_s: 8.0
+  emulator_replug_s: 0.5         # simulated belt only: restart a dead emulator (0: never)
+  watchdog_interval_s: 1.0       # and at least twice per WatchdogSec
+  watchdog_max_frame_gap_s: 1.0
+  watchdog_during_camera_retry: true
+  status_interval_s: 5.0
+  timings_every_frames: 15
+  stop_join_s: 0.4
+  annotate_every_frames: 1       # with --out
+  annotate_queue_frames: 8

@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "wearaid.cues.cli",
     "wearaid.belt.cli",
     "wearaid.bench.cli",
+    "wearaid.daemon.cli",
 )
 
 # A string: argparse._SubParsersAction is generic only in the stubs, not at runtime (3.11).

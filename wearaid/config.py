@@ -16,6 +16,7 @@ from wearaid.audio.config import AudioConfig
 from wearaid.belt.config import BeltConfig
 from wearaid.capture.config import CameraConfig, ImuConfig
 from wearaid.cues.config import CuesConfig
+from wearaid.daemon.config import DaemonConfig
 from wearaid.depth.config import DepthConfig
 from wearaid.errors import ConfigError
 from wearaid.hazards.config import HazardsConfig
@@ -40,6 +41,7 @@ class Config:
     cues: CuesConfig = param(factory=CuesConfig, help="the cue policy and earcons")
     audio: AudioConfig = param(factory=AudioConfig, help="the audio sink")
     belt: BeltConfig = param(factory=BeltConfig, help="the haptic belt")
+    daemon: DaemonConfig = param(factory=DaemonConfig, help="supervision, retries and logs")
 
 
 def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:

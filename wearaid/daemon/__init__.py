@@ -1,0 +1,1 @@
+"""The daemon: the composition root that wires capture, vision, cues and the belt together."""

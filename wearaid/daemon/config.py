@@ -1,0 +1,123 @@
+"""Settings of the daemon: supervision, retries, logging and the simulated run's outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wearaid.schema import param
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """How ``wearaid run`` supervises its devices and reports what it does."""
+
+    frame_wait_s: float = param(
+        0.05,
+        help="the main loop waits at most this long for a frame before it looks at signals, "
+        "devices and timers again",
+        unit="s",
+        min=0.005,
+        max=0.5,
+    )
+    vision_timeout_s: float = param(
+        1.0,
+        help="no frame for this long while the camera is open: vision is announced offline",
+        unit="s",
+        min=0.1,
+        max=30.0,
+    )
+    camera_retry_initial_s: float = param(
+        0.5, help="first wait before reopening a lost camera (then doubling)", unit="s",
+        min=0.01, max=10.0,
+    )  # fmt: skip
+    camera_retry_max_s: float = param(
+        8.0, help="longest wait between camera reopening attempts", unit="s", min=0.01, max=120.0
+    )
+    audio_retry_initial_s: float = param(
+        0.5, help="first wait before reopening a lost audio device (then doubling)", unit="s",
+        min=0.01, max=10.0,
+    )  # fmt: skip
+    audio_retry_max_s: float = param(
+        8.0, help="longest wait between audio reopening attempts", unit="s", min=0.01, max=120.0
+    )
+    belt_retry_initial_s: float = param(
+        0.5,
+        help="first wait before opening again a belt that was missing at start (then doubling; "
+        "a belt lost later is reconnected by its link)",
+        unit="s",
+        min=0.01,
+        max=10.0,
+    )
+    belt_retry_max_s: float = param(
+        8.0, help="longest wait between belt opening attempts", unit="s", min=0.01, max=120.0
+    )
+    emulator_replug_s: float = param(
+        0.5,
+        help="simulated belt only: a belt emulator that died is started again after this long "
+        "(0: never)",
+        unit="s",
+        min=0.0,
+        max=60.0,
+    )
+    watchdog_interval_s: float = param(
+        1.0,
+        help="WATCHDOG=1 at most this often (and at least twice per WATCHDOG_USEC when systemd "
+        "sets it)",
+        unit="s",
+        min=0.05,
+        max=60.0,
+    )
+    watchdog_max_frame_gap_s: float = param(
+        1.0,
+        help="frames flow when the newest was processed at most this long ago; only then (or "
+        "while an announced lost camera is being retried) is the watchdog pinged",
+        unit="s",
+        min=0.1,
+        max=30.0,
+    )
+    watchdog_during_camera_retry: bool = param(
+        True,
+        help="keep pinging the watchdog while a lost camera is retried (vision offline "
+        "announced); false lets systemd restart the service instead",
+    )
+    status_interval_s: float = param(
+        5.0, help="a STATUS= line and a stats log record this often", unit="s", min=0.5,
+        max=600.0,
+    )  # fmt: skip
+    timings_every_frames: int = param(
+        15, help="log one frame's per-stage timings every this many frames", min=1, max=100000
+    )
+    stop_join_s: float = param(
+        0.4,
+        help="on SIGTERM, wait this long for the capture thread (a frame being read) before "
+        "exiting without it",
+        unit="s",
+        min=0.01,
+        max=5.0,
+    )
+    annotate_every_frames: int = param(
+        1,
+        help="with --out: write every n-th frame, annotated, to frames/ (0: none)",
+        min=0,
+        max=100000,
+    )
+    annotate_queue_frames: int = param(
+        8,
+        help="with --out: annotated frames waiting to be written; more are skipped (counted), "
+        "so writing never slows the loop",
+        min=1,
+        max=1000,
+    )
+
+    def __post_init__(self) -> None:
+        pairs = (
+            ("camera_retry", self.camera_retry_initial_s, self.camera_retry_max_s),
+            ("audio_retry", self.audio_retry_initial_s, self.audio_retry_max_s),
+            ("belt_retry", self.belt_retry_initial_s, self.belt_retry_max_s),
+        )
+        for name, initial, longest in pairs:
+            if longest < initial:
+                # Relative key: the schema prefixes the section's path ("daemon.").
+                raise ValueError(
+                    f"{name}_max_s: expected at least {name}_initial_s {initial!r}, got {longest!r}"
+                )
