@@ -31,9 +31,12 @@ class Notifier:
     environ : where ``NOTIFY_SOCKET``, ``WATCHDOG_USEC`` and ``WATCHDOG_PID`` are read; the
         first is removed from it, so child processes (the belt emulator, espeak-ng) do not
         speak for this service
+    send_timeout_s : give up on one datagram after this long
     """
 
-    def __init__(self, environ: MutableMapping[str, str] | None = None) -> None:
+    def __init__(
+        self, environ: MutableMapping[str, str] | None = None, *, send_timeout_s: float = 0.05
+    ) -> None:
         env = os.environ if environ is None else environ
         address = env.pop("NOTIFY_SOCKET", "")
         self.address: str | None = None
@@ -47,6 +50,9 @@ class Notifier:
         self._sock: socket.socket | None = None
         if self.address is not None:
             self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+            # A unix datagram queue holds few messages: a manager that stops reading must not
+            # stall the frame loop (the datagram is dropped and logged instead).
+            self._sock.settimeout(send_timeout_s)
         self.sent: list[str] = []  # what was sent (for the run's summary and tests)
 
     @property

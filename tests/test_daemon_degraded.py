@@ -1,0 +1,176 @@
+"""``wearaid run`` with the eyepiece missing: a degraded mode announced, never a simulated one.
+
+The camera is a real opencv backend pointed at a file that does not exist; the belt is the
+daemon's own emulator (``belt.port: emulator``), which the test unplugs by SIGKILL to see the
+daemon plug it back in. The walker must be told, by sound and by the belt, that vision is off.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from wearaid.config import load_config
+from wearaid.sim.render import rig_calibration
+
+REPO = Path(__file__).resolve().parent.parent
+MISSING = "/nonexistent/wearaid-eyepiece.mkv"
+
+
+def _jsonl(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
+
+
+def _emulator_children(pid: int) -> list[int]:
+    """Pids of belt emulators whose parent is ``pid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and "firmware_bridge.emulator" in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+@dataclass
+class Degraded:
+    returncode: int
+    notify: list[tuple[float, str]]
+    log: list[dict[str, Any]]
+    events: list[dict[str, Any]]
+    cues: list[dict[str, Any]]
+    belt: list[dict[str, Any]]
+    t_ready: float
+    t_unplug: float
+    summary: dict[str, Any]
+    stderr: str
+
+
+@pytest.fixture(scope="module")
+def degraded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Degraded]:
+    tmp = tmp_path_factory.mktemp("degraded")
+    calibration = tmp / "calibration.yaml"
+    rig_calibration(load_config(REPO / "config" / "sim.yaml").sim).save(calibration)
+    config = tmp / "wearaid.yaml"
+    config.write_text(
+        f"extends: {REPO / 'config' / 'sim.yaml'}\n"
+        f"camera:\n  backend: opencv\n  calibration: {calibration}\n"
+        f"  opencv: {{source: {MISSING}}}\n"
+        "imu: {backend: none}\n"
+        "daemon: {camera_retry_initial_s: 0.2, camera_retry_max_s: 0.8, watchdog_interval_s: 0.5,"
+        " emulator_replug_s: 0.3}\n",
+        encoding="utf-8",
+    )
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(tmp / "notify.sock"))
+    env = dict(os.environ, NOTIFY_SOCKET=str(tmp / "notify.sock"), WATCHDOG_USEC="2000000")
+    out = tmp / "out"
+    with (tmp / "stderr.txt").open("wb") as stderr:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--out", str(out),
+             "--log", str(tmp / "daemon.jsonl")],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr, env=env,
+        )  # fmt: skip
+    messages: list[tuple[float, str]] = []
+
+    def pump(until_s: float) -> None:
+        while time.monotonic() < until_s and proc.poll() is None:
+            sock.settimeout(0.05)
+            with contextlib.suppress(TimeoutError):
+                messages.append((time.monotonic(), sock.recv(4096).decode()))
+
+    try:
+        deadline = time.monotonic() + 60.0
+        while not any("READY=1" in m for _, m in messages) and time.monotonic() < deadline:
+            pump(time.monotonic() + 0.1)
+            if proc.poll() is not None:
+                break
+        t_ready = next(t for t, m in messages if "READY=1" in m)
+        pump(t_ready + 1.5)
+        children = _emulator_children(proc.pid)
+        assert len(children) == 1, children
+        t_unplug = time.monotonic()
+        os.kill(children[0], signal.SIGKILL)  # the belt's cable pulled out
+        # wait until the daemon has plugged it back in and the belt pulses again
+        deadline = time.monotonic() + 8.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            pump(time.monotonic() + 0.2)
+            belt = _jsonl(out / "belt.jsonl")
+            if any(e["t"] > t_unplug + 0.1 and any(e["motors"]) for e in belt):
+                break
+        pump(time.monotonic() + 0.3)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10.0)
+        yield Degraded(
+            returncode=proc.returncode, notify=messages, log=_jsonl(tmp / "daemon.jsonl"),
+            events=_jsonl(out / "events.jsonl"), cues=_jsonl(out / "cues.jsonl"),
+            belt=_jsonl(out / "belt.jsonl"), t_ready=t_ready, t_unplug=t_unplug,
+            summary=json.loads((out / "summary.json").read_text(encoding="utf-8")),
+            stderr=(tmp / "stderr.txt").read_text(encoding="utf-8"),
+        )  # fmt: skip
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        sock.close()
+
+
+def test_missing_camera_is_a_logged_device_error_and_no_simulation(degraded: Degraded) -> None:
+    assert degraded.returncode == 0, degraded.stderr[-2000:]
+    lost = [r for r in degraded.log if r["event"] == "camera_lost"]
+    assert lost and all("DeviceError" in r["error"] and MISSING in r["error"] for r in lost)
+    assert len(lost) >= 3  # retried, with backoff
+    attempts = [r["attempt"] for r in lost]
+    assert attempts == list(range(1, len(attempts) + 1))
+    assert degraded.summary["frames_read"] == 0  # nothing was rendered instead
+    assert degraded.summary["degraded_at_end"] == ["vision offline"]
+
+
+def test_ready_announces_the_degraded_mode(degraded: Degraded) -> None:
+    ready = [m for _, m in degraded.notify if "READY=1" in m.split("\n")]
+    assert len(ready) == 1 and "STATUS=degraded: vision offline" in ready[0]
+    # the loop is alive and retrying the camera: the watchdog is fed (see DaemonConfig)
+    pings = [t for t, m in degraded.notify if m == "WATCHDOG=1"]
+    assert len(pings) >= 3 and min(pings) >= degraded.t_ready - 0.05
+
+
+def test_the_walker_hears_and_feels_vision_offline(degraded: Degraded) -> None:
+    heard = [r["key"] for r in degraded.cues if r["event"] == "start"]
+    assert heard[0] == "vision_offline"
+    assert "system_ready" not in heard
+    # the vision-offline belt pattern: every motor at once, at belt.vision_offline.intensity
+    all_on = [e for e in degraded.belt if all(m == 128 for m in e["motors"])]
+    assert all_on and all_on[0]["t"] < degraded.t_unplug
+
+
+def test_a_dead_simulated_belt_is_plugged_back_in(degraded: Degraded) -> None:
+    events = [r["event"] for r in degraded.log]
+    assert "belt_emulator_died" in events and "belt_emulator_replug" in events
+    states = [r["state"] for r in degraded.log if r["event"] == "belt_state"]
+    assert states[-2:] == ["lost", "connected"] or states[-1] == "connected"
+    assert "lost" in states
+    again = [e for e in degraded.belt if e["t"] > degraded.t_unplug and all(e["motors"])]
+    assert again, "the vision-offline pattern was not played again after the replug"
+    status = [e["status"] for e in degraded.events if e["event"] == "status"]
+    assert status.index("belt_offline") < status.index("belt_restored")
+    assert not any(degraded.belt[-1]["motors"])  # and off at the end
