@@ -144,6 +144,8 @@ def _print_speed(report: dict[str, Any], print_table: Any) -> None:
         f"machine: {m['cpus']} CPUs ({m['cpu']}), load average {load}, Python {m['python']}; "
         f"scenarios: {', '.join(report['scenarios'])}"
     )
+    threads = " ".join(f"{k}={v}" for k, v in m.get("thread_env", {}).items())
+    print(f"thread pools: {threads or 'library defaults (no *_NUM_THREADS set)'}")
 
 
 def _target(value: float, target: float | None) -> str:

@@ -38,6 +38,15 @@ BENCH_STAGES = (*STAGES, "cue_policy")
 #: The default resolutions: the seed's (a Bumblebee's) and VGA.
 DEFAULT_RESOLUTIONS = ((320, 240), (640, 480))
 
+#: Environment variables that size the thread pools of OpenBLAS, OpenMP, numba and OpenCV.
+THREAD_ENV = (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "OPENCV_FOR_THREADS_NUM",
+)
+
 Progress = Callable[[str], None]
 
 _RESOLUTION = re.compile(r"^(\d+)[xX](\d+)$")
@@ -306,6 +315,8 @@ def machine() -> dict[str, Any]:
         "cpu": cpu,
         "load_avg_1_5_15": list(load),
         "python": platform.python_version(),
+        # Thread pools change the figures a lot on a shared 2-core machine: say what was set.
+        "thread_env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
     }
 
 
