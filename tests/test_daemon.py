@@ -157,7 +157,11 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Walk]:
         notify.wait_for("READY=1", 10.0, proc, count=2)  # rejected, READY again
         notify.pump(time.monotonic() + 0.5, proc)
         config.write_text(
-            _config_text(emulator.port, "  policy: {max_intensity: 0.5, min_intensity: 0.2}\n"),
+            _config_text(
+                emulator.port,
+                "  policy: {max_intensity: 0.5, min_intensity: 0.2}\n"
+                "cues:\n  profiles: {obstacle: {phrase: crate}}\n",
+            ),
             encoding="utf-8",
         )
         t_good_hup = time.monotonic()
@@ -288,7 +292,9 @@ def test_sighup_with_an_invalid_config_keeps_the_old_one(walk: Walk) -> None:
 def test_sighup_with_a_valid_config_takes_effect_without_stalling(walk: Walk) -> None:
     applied = _log_events(walk, "reload_applied")
     assert len(applied) == 1
-    assert "belt.policy.max_intensity" in applied[0]["changed"]
+    assert {"belt.policy.max_intensity", "cues.profiles.obstacle.phrase"} <= set(
+        applied[0]["changed"]
+    )
     requested = _log_events(walk, "reload_requested")[-1]["t_s"]
     # the bank was rebuilt off the loop: frames were processed meanwhile
     during = [e for e in walk.events if e["event"] == "hazards"

@@ -238,3 +238,34 @@ def test_human_summary_shows_latency_and_drops() -> None:
     assert lines["frame-to-cue latency"].strip() == "p50 105 / p99 107 / max 107 ms (n=3)"
     assert lines["frame-to-hazards"].strip() == "none"
     assert lines["frames dropped (stale)"].strip() == "9"
+
+
+def test_a_bad_frame_is_logged_and_skipped_and_the_next_one_processed() -> None:
+    import dataclasses
+    import io
+    import json
+
+    from wearaid.capture.registry import open_camera
+    from wearaid.config import load_config
+    from wearaid.daemon.logs import JsonLines
+    from wearaid.daemon.runner import Daemon, RunOptions, check_frame
+    from wearaid.errors import DataError
+    from wearaid.pipeline import Pipeline
+
+    config = load_config(REPO / "config" / "sim.yaml")
+    with open_camera(config, scenario="box_obstacle", realtime=False, duration_s=0.1) as camera:
+        good = camera.read()
+        calibration = camera.calibration
+    truncated = dataclasses.replace(good, index=1, right=good.right[:-3])
+    with pytest.raises(DataError, match=r"frame 1: right: expected shape \(240, 320\)"):
+        check_frame(truncated, calibration)
+    stream = io.StringIO()
+    daemon = Daemon(config, RunOptions(config_path=REPO / "config" / "sim.yaml"),
+                    log_out=JsonLines(stream), environ={})  # fmt: skip
+    daemon._pipeline = Pipeline(calibration, config)
+    daemon._process(truncated)
+    daemon._process(dataclasses.replace(good, index=2))
+    assert daemon.stats.bad_frames == 1 and daemon.stats.frames_processed == 1
+    records = [json.loads(line) for line in stream.getvalue().splitlines()]
+    bad = [r for r in records if r["event"] == "bad_frame"]
+    assert len(bad) == 1 and bad[0]["index"] == 1 and "(240, 320)" in bad[0]["error"]

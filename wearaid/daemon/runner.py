@@ -47,6 +47,7 @@ from wearaid.cues.player import CueEvent, CuePlayer
 from wearaid.daemon.grabber import CameraEvent, CameraState, FrameGrabber
 from wearaid.daemon.logs import JsonLines, Log
 from wearaid.daemon.notify import Notifier
+from wearaid.depth.calibration import StereoCalibration
 from wearaid.errors import ConfigError, DataError, DeviceError
 from wearaid.hazards.types import Hazard
 from wearaid.pipeline import STAGES, FrameResult, Pipeline
@@ -102,6 +103,24 @@ class RunStats:
 class _Health(enum.Enum):
     OK = "ok"
     OFFLINE = "offline"
+
+
+def check_frame(frame: StereoFrame, calibration: StereoCalibration) -> None:
+    """Raise DataError unless ``frame`` is a pair the calibrated stages can take.
+
+    A camera backend that hands over a truncated or mis-sized buffer must cost one frame,
+    not the daemon.
+    """
+    width, height = calibration.image_size
+    for eye, image in (("left", frame.left), ("right", frame.right)):
+        if not isinstance(image, np.ndarray) or image.dtype != np.uint8:
+            raise DataError(f"frame {frame.index}: {eye}: expected a uint8 image, got "
+                            f"{getattr(image, 'dtype', type(image).__name__)!r}")  # fmt: skip
+        if image.shape != (height, width):
+            raise DataError(f"frame {frame.index}: {eye}: expected shape {(height, width)} (the "
+                            f"calibration's), got {image.shape}")  # fmt: skip
+    if not math.isfinite(frame.t_s):
+        raise DataError(f"frame {frame.index}: t_s: expected a finite time, got {frame.t_s!r}")
 
 
 def _percentile(values: list[float], q: float) -> float | None:
@@ -245,7 +264,7 @@ class Daemon:
             queue.SimpleQueue()
         )
         self._writer: _AnnotationWriter | None = None
-        self._started_s = time.monotonic()
+        self._started_s = self._ready_s = time.monotonic()
         self._stop_signal_s: float | None = None
         self.final_summary: dict[str, Any] | None = None
 
@@ -332,7 +351,7 @@ class Daemon:
         status = "running" if not problems else f"degraded: {', '.join(problems)}"
         self.log.info("ready", status=status)
         self.notifier.ready(status)
-        self._last_status_s = now
+        self._last_status_s = self._ready_s = now
 
     def _open_camera_and_imu(self) -> tuple[StereoCamera, Imu | None]:
         cfg = self.config
@@ -448,6 +467,7 @@ class Daemon:
         if self._pipeline is None:
             return
         try:
+            check_frame(frame, self._pipeline.depth_stage.calibration)
             result = self._pipeline.process(frame)
         except DataError as exc:
             self.stats.bad_frames += 1
@@ -678,11 +698,15 @@ class Daemon:
         self.log.info("reload_requested", config=str(self.options.config_path))
         sample_rate = self._player.sample_rate_hz if self._player is not None else 0
         phrases = self._player.phrase_cache if self._player is not None else None
+        current = self._player.bank if self._player is not None else None
 
         def work() -> None:
             try:
                 config = load_config(self.options.config_path)
-                bank = build_bank(config.cues, sample_rate, phrase_cache=phrases)
+                if current is not None and current.config == config.cues:
+                    bank = current  # the cues did not change: nothing to render
+                else:
+                    bank = build_bank(config.cues, sample_rate, phrase_cache=phrases)
             except ConfigError as exc:
                 self._reload_queue.put(exc)
                 return
@@ -711,7 +735,7 @@ class Daemon:
                                                    for r in RESTART_KEYS)]  # fmt: skip
         if self._pipeline is not None:
             self._pipeline.reconfigure(new)
-        if self._player is not None:
+        if self._player is not None and bank is not self._player.bank:
             self._player.reload(new.cues, bank=bank)
         self.config = new
         self.stats.reloads_applied += 1
@@ -764,7 +788,7 @@ class Daemon:
         head = "running" if not problems else f"degraded: {', '.join(problems)}"
         fps = 0.0
         if self.stats.frames_processed:
-            fps = self.stats.frames_processed / max(now - self._started_s, 1e-3)
+            fps = self.stats.frames_processed / max(now - self._ready_s, 1e-3)
         dropped = self._grabber.frames_dropped if self._grabber else 0
         lat = _percentile(self.stats.latency_ms, 50)
         lat_text = f", cue latency p50 {lat:.0f} ms" if lat is not None else ""
