@@ -49,8 +49,8 @@ sim:
 depth:
   num_disparities: 64
   min_disparity: 0
-  block_size: 7
-  p1_per_channel: 8
+  block_size: 9
+  p1_per_channel: 16
   p2_per_channel: 32
   uniqueness_ratio: 10
   disp12_max_diff: 1
@@ -78,6 +78,7 @@ hazards:
   ground:
     expected_camera_height_m: 1.65
     walkable_tilt_deg: 8.0
+    level_tilt_deg: 25.0
     near_band_m: 0.6
     min_points: 150
     smoothing: 0.3
@@ -90,6 +91,10 @@ hazards:
     riser_tolerance_m: 0.04
     tread_min_m: 0.18
     tread_max_m: 0.6
+    stairs_min_width_m: 0.8
+    stairs_slope_deg:
+    - 20.0
+    - 50.0
     edge_bin_m: 0.1
     obstacle_min_height_m: 0.15
     obstacle_noise_m: 0.012
@@ -109,6 +114,7 @@ hazards:
   tracking:
     gate_m: 0.6
     gate_per_m: 0.12
+    merge_m: 0.6
     confirm_hits: 3
     confirm_window: 6
     hold_s: 1.2

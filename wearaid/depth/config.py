@@ -15,9 +15,9 @@ class DepthConfig:
         64, help="disparity search range; a multiple of 16", unit="px", min=16, max=512
     )
     min_disparity: int = param(0, help="smallest disparity searched", unit="px", min=0, max=256)
-    block_size: int = param(7, help="matching window side; odd", unit="px", min=1, max=31)
+    block_size: int = param(9, help="matching window side; odd", unit="px", min=1, max=31)
     p1_per_channel: int = param(
-        8, help="SGBM P1 = this * block_size^2 (small changes)", min=0, max=1000
+        16, help="SGBM P1 = this * block_size^2 (small changes)", min=0, max=1000
     )
     p2_per_channel: int = param(
         32, help="SGBM P2 = this * block_size^2 (large jumps)", min=0, max=4000

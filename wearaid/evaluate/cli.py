@@ -124,6 +124,59 @@ def _eval_depth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_hazards(args: argparse.Namespace) -> int:
+    from wearaid.evaluate.frames import load_labelled_frame
+    from wearaid.evaluate.hazards import evaluate_hazards, hazards_in_frame, observation_row
+    from wearaid.sim.scenario import builtin_scenario_names
+
+    config = _config(args)
+    files = [i for i in args.inputs if i.endswith(".npz")]
+    names = [i for i in args.inputs if not i.endswith(".npz")]
+    if not args.inputs:
+        names = builtin_scenario_names()
+    frame_reports: list[dict[str, Any]] = []
+    for path in files:
+        frame = load_labelled_frame(Path(path))
+        rows = [observation_row(o) for o in hazards_in_frame(frame, config)]
+        frame_reports.append({"name": frame.name, "hazards": rows})
+
+    def progress(m: dict[str, Any]) -> None:
+        print(f"eval hazards: {m['name']}: recall {_fmt(m['recall'], 2)}, false alarms "
+              f"{m['false_alarms']}, first at {_fmt(m['first_detection_m'], 1)} m",
+              file=sys.stderr)
+
+    report: dict[str, Any] = {}
+    if names:
+        report = evaluate_hazards(names, config, seed=args.seed, progress=progress,
+                                  overlay_dir=Path(args.overlay) if args.overlay else None)
+    if frame_reports:
+        report["frames"] = frame_reports
+    if args.json:
+        print(json.dumps(report, indent=2, default=str))
+        return 0
+    if names:
+        keys = ["recall", "precision", "false_alarms_per_min", "first_detection_m",
+                "distance_error_m", "bearing_error_deg", "height_error_m", "stair_count_exact"]
+        table = [[s["name"]] + [_fmt(s[k], 2) for k in keys] + [" ".join(s["missed"]) or "-"]
+                 for s in [*report["scenarios"], {"name": "overall", **report["overall"]}]]
+        print_table(["scenario", "recall", "precision", "FA/min", "first m", "dist err m",
+                     "bear err deg", "height err m", "stairs ok", "missed"], table)
+        o = report["overall"]
+        print(f"missed falls: {o['missed_falls']}; steps first reported at >= "
+              f"{_fmt(o['steps_first_detection_min_m'], 2)} m; false alarms on hazard-free "
+              f"walks: {_fmt(o.get('hazard_free_false_alarms_per_min', float('nan')), 2)}/min")
+    for fr in frame_reports:
+        print(f"{fr['name']}:")
+        print_table(["type", "distance m", "bearing deg", "height m", "steps", "riser m",
+                     "tread m"],
+                    [[h["type"], _fmt(h["distance_m"], 2), _fmt(h["bearing_deg"], 1),
+                      _fmt(h["height_m"], 3), str(h["steps"] or "-"),
+                      _fmt(h["riser_m"] if h["riser_m"] is not None else float("nan")),
+                      _fmt(h["tread_m"] if h["tread_m"] is not None else float("nan"))]
+                     for h in fr["hazards"]])
+    return 0
+
+
 def _import_kinect(args: argparse.Namespace) -> int:
     from wearaid.evaluate.frames import import_kinect_stairs
 
@@ -160,6 +213,17 @@ def register(sub: Subparsers) -> None:
     depth.add_argument("--config", help="config file (default config/sim.yaml)")
     depth.add_argument("--json", action="store_true", help="print JSON instead of a table")
     depth.set_defaults(func=_eval_depth)
+
+    hz = ev_sub.add_parser(
+        "hazards", help="whole walks (or labelled frames) through the pipeline vs the truth"
+    )
+    hz.add_argument("inputs", nargs="*", help="scenario names or labelled frame .npz files "
+                    "(default: every built-in scenario)")
+    hz.add_argument("--overlay", metavar="DIR", help="write an annotated image sequence a walk")
+    hz.add_argument("--seed", type=int, default=0)
+    hz.add_argument("--config", help="config file (default config/sim.yaml)")
+    hz.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    hz.set_defaults(func=_eval_hazards)
 
     frames = sub.add_parser("frames", help="labelled frame files")
     frames_sub = frames.add_subparsers(dest="frames_command", required=True)

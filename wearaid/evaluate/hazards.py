@@ -48,6 +48,7 @@ class _Match:
     bearing_error_deg: float
     height_error_m: float | None
     steps_ok: bool | None
+    reported_steps: int | None = None
 
 
 def _xz(distance_m: float, bearing: float) -> tuple[float, float]:
@@ -87,6 +88,7 @@ def match_frame(hazards: Sequence[Hazard], expected: Sequence[Any], t_s: float,
             bearing_error_deg=_angle_diff(h.bearing_deg, e.bearing_deg),
             height_error_m=None if e.height_m is None else abs(h.height_m - e.height_m),
             steps_ok=None if e.steps is None else (h.steps == e.steps),
+            reported_steps=h.steps,
         ))
     return out
 
@@ -112,7 +114,8 @@ def scenario_measures(
             first.append(min(mine, key=lambda m: m.t_s).expected_distance_m)
         if expected_types[ei] in ("stairs_up", "stairs_down"):
             stairs_total += 1
-            if mine and max(mine, key=lambda m: m.t_s).steps_ok:
+            counted = [m for m in mine if m.steps_ok is not None and m.reported_steps]
+            if counted and max(counted, key=lambda m: m.t_s).steps_ok:
                 stairs_exact += 1
     matched_tracks = {m.track_id for m in matches}
     false_tracks = [t for t in tracks if t not in matched_tracks]
@@ -198,7 +201,8 @@ def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
         min_distance += raw["min_distance"]
         matches += [_Match(m.expected + offset, m.track_id + 1_000_000 * k, m.t_s,
                            m.expected_distance_m, m.distance_error_m, m.bearing_error_deg,
-                           m.height_error_m, m.steps_ok) for m in raw["matches"]]
+                           m.height_error_m, m.steps_ok, m.reported_steps)
+                    for m in raw["matches"]]
         tracks.update({t + 1_000_000 * k: h for t, h in raw["tracks"].items()})
         minutes += raw["minutes"]
     out = scenario_measures(len(types), types, min_distance, matches, tracks, minutes)

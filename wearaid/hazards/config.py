@@ -15,6 +15,8 @@ class GroundConfig:
                                             "any is seen", unit="m", min=0.3, max=2.5)
     walkable_tilt_deg: float = param(8.0, help="a level plane tilted up to this is walkable (a "
                                      "1:12 ramp is 4.8 deg)", unit="deg", min=1.0, max=20.0)
+    level_tilt_deg: float = param(25.0, help="a step's tread may look tilted this much (stereo "
+                                  "smears it into its riser)", unit="deg", min=1.0, max=45.0)
     near_band_m: float = param(0.6, help="the ground is the walkable plane with most points "
                                "within this of the nearest walkable point ahead", unit="m",
                                min=0.1, max=3.0)
@@ -44,6 +46,12 @@ class RuleConfig:
                                max=1.0)
     tread_max_m: float = param(0.60, help="longest tread of a flight (a longer one ends it)",
                                unit="m", min=0.1, max=3.0)
+    stairs_min_width_m: float = param(0.8, help="an unresolved flight spans this much of the "
+                                      "corridor", unit="m", min=0.1, max=5.0)
+    stairs_slope_deg: tuple[float, float] = param(
+        (20.0, 50.0), help="slope of an unresolved flight (a stair's pitch is about 30-40 deg)",
+        unit="deg", min=1.0, max=80.0,
+    )
     edge_bin_m: float = param(0.1, help="lateral bins in which a step's edge is traced",
                               unit="m", min=0.02, max=0.5)
     obstacle_min_height_m: float = param(0.15, help="points at least this above the ground "
@@ -86,6 +94,8 @@ class TrackingConfig:
     gate_m: float = param(0.6, help="a detection joins a track within this distance (plus "
                           "gate_per_m per metre of range)", unit="m", min=0.05, max=5.0)
     gate_per_m: float = param(0.12, help="growth of the gate with distance", min=0.0, max=1.0)
+    merge_m: float = param(0.6, help="tracks of one family closer than this are merged",
+                           unit="m", min=0.0, max=5.0)
     confirm_hits: int = param(3, help="detections that confirm a track", min=1, max=100)
     confirm_window: int = param(6, help="frames within which those detections must fall",
                                 min=1, max=200)

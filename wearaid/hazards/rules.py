@@ -59,10 +59,11 @@ class Observation:
 @dataclass(frozen=True)
 class _Level:
     seg: int
-    rise_m: float  # height relative to the ground
+    rise_m: float  # median height relative to the ground near the walker
     z_near: float
     z_far: float
     count: int
+    edge_rise_m: float  # height at its near edge over the ground extended to there
 
 
 def _nearest_on_edge(
@@ -78,9 +79,9 @@ def _nearest_on_edge(
         if sel.sum() < 5:
             continue
         xs.append(float(np.median(x[sel])))
-        zs.append(float(np.percentile(z[sel], 95 if far else 5)))
+        zs.append(float(np.percentile(z[sel], 98 if far else 2)))
     if not xs:
-        zq = float(np.percentile(z, 95 if far else 5))
+        zq = float(np.percentile(z, 98 if far else 2))
         return 0.0, zq, 0.0
     bx, bz = np.array(xs), np.array(zs)
     if len(bx) >= 3 and np.ptp(bx) > 0.2:
@@ -99,14 +100,18 @@ def _nearest_on_edge(
 
 
 def _chain(levels: list[_Level], upward: bool, cfg: RuleConfig) -> list[_Level]:
-    """Levels reached from the ground one riser at a time, nearest first."""
+    """Levels reached from the ground one riser at a time, nearest first.
+
+    The first link is judged by the level's rise at its own edge (so a ramp's landing is no
+    step), the next ones by the difference of the levels' heights.
+    """
     sign = 1.0 if upward else -1.0
-    cands = sorted((lv for lv in levels if sign * lv.rise_m >= cfg.step_min_m),
+    cands = sorted((lv for lv in levels if sign * lv.edge_rise_m >= cfg.step_min_m),
                    key=lambda lv: lv.z_near)
     chain: list[_Level] = []
     current_rise, current_z = 0.0, -np.inf
     for lv in cands:
-        step = sign * (lv.rise_m - current_rise)
+        step = sign * (lv.rise_m - current_rise) if chain else sign * lv.edge_rise_m
         limit = cfg.riser_max_m if chain else cfg.step_max_m
         if lv.z_near < current_z - 0.05:
             continue
@@ -147,35 +152,39 @@ def detect_hazards(
     x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
     corridor = (np.abs(x) <= cfg.corridor_half_width_m) & (z > 0) & (z <= cfg.max_range_m)
     planes = model.planes
+    # Levels: horizontal segments; the ground must be walkable (a ramp at most), a step's tread
+    # may look tilted (stereo smears a tread into its riser).
+    level_ok = np.array(
+        [p.cls == HORIZONTAL and p.tilt_deg <= gcfg.level_tilt_deg for p in planes], bool
+    )
     walkable = np.array(
         [p.cls == HORIZONTAL and p.tilt_deg <= gcfg.walkable_tilt_deg for p in planes], bool
     )
 
-    # ---- walkable levels in the corridor
     levels_raw: list[tuple[int, NDArray[np.bool_]]] = []
     c_seg = np.where(corridor, seg, -1)
     if len(planes):
         counts = np.bincount(c_seg[c_seg >= 0], minlength=len(planes))
-        for sid in np.flatnonzero(walkable & (counts >= gcfg.min_points)).tolist():
+        for sid in np.flatnonzero(level_ok & (counts >= gcfg.min_points)).tolist():
             levels_raw.append((int(sid), c_seg == sid))
-    if not levels_raw:
-        return [], GroundState(ground.camera_height_m, False)
+    ground_cands = [(sid, m) for sid, m in levels_raw if walkable[sid]]
     if ground.seen:
         # The walker cannot have climbed onto something higher than a step since last frame.
-        reachable = [(sid, m) for sid, m in levels_raw
-                     if abs(-float(np.median(y[m])) - ground.camera_height_m)
-                     <= cfg.step_max_m + 0.05]
-        if not reachable:
-            return _obstacles_only(x, y, z, seg, label, corridor, walkable, ground, cfg)
-        candidates = reachable
-    else:
-        candidates = levels_raw
-    z_nearest = min(float(np.percentile(z[m], 2)) for _, m in candidates)
-    near_counts = [int((m & (z <= z_nearest + gcfg.near_band_m)).sum()) for _, m in candidates]
-    g_idx = int(np.argmax(near_counts))
-    g_seg, g_mask = candidates[g_idx]
+        ground_cands = [(sid, m) for sid, m in ground_cands
+                        if abs(-float(np.median(y[m])) - ground.camera_height_m)
+                        <= cfg.step_max_m + 0.05]
+    if not ground_cands:
+        return _obstacles_only(x, y, z, seg, label, corridor, level_ok, ground, cfg)
+    z_nearest = min(float(np.percentile(z[m], 2)) for _, m in ground_cands)
+    near_counts = [int((m & (z <= z_nearest + gcfg.near_band_m)).sum()) for _, m in ground_cands]
+    g_seg, g_mask = ground_cands[int(np.argmax(near_counts))]
     g_near = g_mask & (z <= z_nearest + gcfg.near_band_m + 0.5)
     ground_y = float(np.median(y[g_near])) if g_near.any() else float(np.median(y[g_mask]))
+    # The ground's height along the corridor (a ramp rises): y = slope z + offset.
+    if np.ptp(z[g_mask]) > 0.3:
+        g_slope, g_offset = np.polyfit(z[g_mask], y[g_mask], 1)
+    else:
+        g_slope, g_offset = 0.0, ground_y
     measured = -ground_y
     if ground.seen and abs(measured - ground.camera_height_m) < cfg.step_min_m:
         cam_h = ground.camera_height_m + gcfg.smoothing * (measured - ground.camera_height_m)
@@ -183,29 +192,36 @@ def detect_hazards(
         cam_h = measured
     new_ground = GroundState(cam_h, True)
 
-    levels = []
+    levels: list[_Level] = []
     for sid, m in levels_raw:
-        rise = float(np.median(y[m])) - ground_y
-        levels.append(_Level(sid, 0.0 if sid == g_seg else rise,
-                             float(np.percentile(z[m], 5)), float(np.percentile(z[m], 95)),
-                             int(m.sum())))
+        if sid == g_seg:
+            continue
+        zs = z[m]
+        z_near = float(np.percentile(zs, 5))
+        near_edge = m & (z <= z_near + 0.15)
+        y_near = float(np.median(y[near_edge])) if near_edge.any() else float(np.median(y[m]))
+        # Rise at the level's near edge over the ground extended there: a ramp's landing
+        # continues the ground (no rise); a step's tread does not.
+        edge_rise = y_near - (g_slope * z_near + g_offset)
+        levels.append(_Level(sid, float(np.median(y[m])) - ground_y, z_near,
+                             float(np.percentile(zs, 95)), int(m.sum()), edge_rise))
     # Merge levels split in two (side by side) at the same height.
     merged: list[_Level] = []
     for lv in sorted(levels, key=lambda lv: lv.z_near):
-        same = [i for i, o in enumerate(merged)
-                if abs(o.rise_m - lv.rise_m) < cfg.step_min_m / 2 and o.seg != g_seg]
-        if same and lv.seg != g_seg:
+        same = [i for i, o in enumerate(merged) if abs(o.rise_m - lv.rise_m) < cfg.step_min_m / 2]
+        if same:
             o = merged[same[0]]
-            merged[same[0]] = _Level(o.seg, (o.rise_m * o.count + lv.rise_m * lv.count)
-                                     / (o.count + lv.count), min(o.z_near, lv.z_near),
-                                     max(o.z_far, lv.z_far), o.count + lv.count)
+            w = o.count + lv.count
+            merged[same[0]] = _Level(o.seg, (o.rise_m * o.count + lv.rise_m * lv.count) / w,
+                                     min(o.z_near, lv.z_near), max(o.z_far, lv.z_far), w,
+                                     o.edge_rise_m if o.z_near <= lv.z_near else lv.edge_rise_m)
         else:
             merged.append(lv)
-    others = [lv for lv in merged if lv.seg != g_seg]
-    g_level = next(lv for lv in merged if lv.seg == g_seg)
+    others = merged
+    g_far = float(np.percentile(z[g_mask], 99))
 
     observations: list[Observation] = []
-    step_zones: list[tuple[float, float]] = []  # (edge z, top height) of accepted steps
+    step_zones: list[tuple[float, float, float]] = []  # (z from, z to, top) of steps up
 
     # ---- steps and stairs, up then down
     for upward in (True, False):
@@ -219,6 +235,7 @@ def detect_hazards(
         else:
             ex, ez, width = _nearest_on_edge(x[g_mask], z[g_mask], far=True, cfg=cfg)
         rises = np.diff([0.0] + [lv.rise_m for lv in chain])
+        rises[0] = first.edge_rise_m
         treads = np.diff([lv.z_near for lv in chain])
         conf = float(np.clip(first.count / 1500.0, 0.2, 1.0))
         regular = (
@@ -227,9 +244,9 @@ def detect_hazards(
             and np.all(np.abs(rises) <= cfg.riser_max_m)
             and np.all((treads >= cfg.tread_min_m) & (treads <= cfg.tread_max_m))
         )
-        if abs(first.rise_m) > cfg.step_max_m:
+        if abs(first.edge_rise_m) > cfg.step_max_m:
             if not upward:
-                observations.append(Observation(HazardType.DROP_OFF, ex, ez, first.rise_m,
+                observations.append(Observation(HazardType.DROP_OFF, ex, ez, first.edge_rise_m,
                                                 width, conf))
             continue  # a rise beyond a step is left to the obstacle map
         if regular:
@@ -240,21 +257,23 @@ def detect_hazards(
             ))
         else:
             kind = HazardType.STEP_UP if upward else HazardType.STEP_DOWN
-            observations.append(Observation(kind, ex, ez, first.rise_m, width, conf))
+            observations.append(Observation(kind, ex, ez, first.edge_rise_m, width, conf))
         if upward:
-            for lv in chain if regular else chain[:1]:
-                step_zones.append((lv.z_near, lv.rise_m))
+            # The flight's risers and smeared treads belong to it, not to an obstacle.
+            last = chain if regular else chain[:1]
+            step_zones.append((first.z_near - 0.2, last[-1].z_far + 0.1,
+                               max(lv.rise_m for lv in last)))
 
     # ---- a void beyond the ground's edge: nothing seen where the ground would show
     if not any(o.type in (HazardType.STEP_DOWN, HazardType.STAIRS_DOWN, HazardType.DROP_OFF)
                for o in observations):
-        void = _void_drop_off(model, points.shape, K, cam_h, g_level, x, y, z, g_mask,
+        void = _void_drop_off(model, points.shape, K, cam_h, g_far, x, y, z, g_mask,
                               corridor, ground_y, cfg)
         if void is not None:
             observations.append(void)
 
     # ---- obstacles and head obstacles on a grid over the corridor
-    observations += _obstacles(x, y - ground_y, z, seg, label, corridor, walkable, step_zones,
+    observations += _obstacles(x, y - ground_y, z, seg, label, corridor, level_ok, step_zones,
                                cfg)
     return observations, new_ground
 
@@ -272,13 +291,12 @@ def _obstacles_only(
 
 def _void_drop_off(
     model: PlanarModel, shape: tuple[int, ...], K: NDArray[np.float64], cam_h: float,
-    g_level: _Level, x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64],
+    edge_z: float, x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64],
     g_mask: NDArray[np.bool_], corridor: NDArray[np.bool_], ground_y: float, cfg: RuleConfig,
 ) -> Observation | None:
-    edge_z = g_level.z_far
     if edge_z >= cfg.void_max_edge_m:
         return None
-    beyond = corridor & (z > edge_z + 0.1) & (z < edge_z + cfg.void_depth_m)
+    beyond = corridor & ~g_mask & (z > edge_z + 0.1) & (z < edge_z + cfg.void_depth_m)
     if int(beyond.sum()) > cfg.void_max_points:
         return None
     # Something standing at the edge (a wall, a box) hides the ground: not a void.
@@ -299,10 +317,23 @@ def _void_drop_off(
     return Observation(HazardType.DROP_OFF, ex, ez, -cam_h, span, 0.5)
 
 
+def _rises_like_stairs(
+    x: NDArray[np.float64], rise: NDArray[np.float64], z: NDArray[np.float64], cfg: RuleConfig
+) -> bool:
+    """A cluster that spans the corridor and whose height climbs steadily with distance."""
+    if np.ptp(x) < cfg.stairs_min_width_m or np.ptp(z) < 0.3:
+        return False
+    slope, _ = np.polyfit(z, rise, 1)
+    corr = float(np.corrcoef(z, rise)[0, 1])
+    low, high = np.tan(np.radians(cfg.stairs_slope_deg[0])), np.tan(np.radians(
+        cfg.stairs_slope_deg[1]))
+    return bool(low <= slope <= high and corr >= 0.6)
+
+
 def _obstacles(
     x: NDArray[np.float64], rise: NDArray[np.float64], z: NDArray[np.float64],
     seg: NDArray[np.int32], label: NDArray[np.uint8], corridor: NDArray[np.bool_],
-    walkable: NDArray[np.bool_], step_zones: list[tuple[float, float]], cfg: RuleConfig,
+    walkable: NDArray[np.bool_], step_zones: list[tuple[float, float, float]], cfg: RuleConfig,
 ) -> list[Observation]:
     """Obstacles (below the cane band's top) and head obstacles (above it, free beneath)."""
     on_walkable = (seg >= 0) & walkable[np.maximum(seg, 0)] if len(walkable) else np.zeros(
@@ -310,9 +341,8 @@ def _obstacles(
     # Stereo noise lifts far points off the ground: the threshold grows with depth squared.
     min_rise = np.maximum(cfg.obstacle_min_height_m, cfg.obstacle_noise_m * z**2)
     candidate = corridor & ~on_walkable & (rise >= min_rise) & (rise <= cfg.head_max_height_m)
-    for edge_z, top in step_zones:  # a step's riser is part of the step
-        riser = (np.abs(z - edge_z) < 0.2) & (rise <= top + 0.06) & (label != HORIZONTAL)
-        candidate &= ~riser
+    for z_from, z_to, top in step_zones:  # a step's riser is part of the step
+        candidate &= ~((z >= z_from) & (z <= z_to) & (rise <= top + 0.08))
     if not candidate.any():
         return []
     n_x = int(np.ceil(2 * cfg.corridor_half_width_m / cfg.cell_m)) + 1
@@ -350,6 +380,11 @@ def _obstacles(
         conf = float(np.clip(members.sum() / 400.0, 0.2, 1.0))
         kind = (HazardType.WALL if width >= cfg.wall_min_width_m and top >= cfg.wall_min_height_m
                 and vertical > 0.5 else HazardType.OBSTACLE)
+        if kind == HazardType.OBSTACLE and _rises_like_stairs(x[members], rise[members],
+                                                             z[members], cfg):
+            # Too far for the treads to be told apart: a surface climbing away across the
+            # corridor. Stairs (or a steep slope) ahead; the count comes when they resolve.
+            kind = HazardType.STAIRS_UP
         out.append(Observation(kind, float(x[members][i]), float(z[members][i]), top, width,
                                conf))
 

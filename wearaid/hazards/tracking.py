@@ -57,7 +57,14 @@ class Track:
 
     @property
     def type(self) -> HazardType:
-        """The type seen most often lately (the more severe one on a tie)."""
+        """The type seen most often lately (the more severe one on a tie).
+
+        A track seen as a flight of stairs twice stays stairs: a flight's nearest step alone
+        (the others out of view or unresolved) is still part of it.
+        """
+        for flight in (HazardType.STAIRS_UP, HazardType.STAIRS_DOWN):
+            if self.types.count(flight) >= 2 and self.family == FAMILY[flight]:
+                return flight
         counts = Counter(self.types[-5:])
         best = max(counts.values())
         tied = [t for t in counts if counts[t] == best]
@@ -122,6 +129,7 @@ def update_tracks(
             confirmed=config.confirm_hits <= 1,
         ))
         next_id += 1
+    tracks = _merge_duplicates(tracks, config)
     alive = []
     for tr in tracks:
         unseen = t_s - tr.last_seen_s
@@ -133,6 +141,28 @@ def update_tracks(
     hazards = [_report(tr) for tr in alive if tr.confirmed]
     hazards.sort(key=lambda h: h.distance_m)
     return TrackerState(tuple(alive), frame, next_id, t_s), hazards
+
+
+def _merge_duplicates(tracks: list[Track], config: TrackingConfig) -> list[Track]:
+    """Two tracks of one family that have come together are one hazard: keep the older."""
+    tracks = sorted(tracks, key=lambda t: t.id)
+    kept: list[Track] = []
+    for tr in tracks:
+        twin = next((k for k, o in enumerate(kept) if o.family == tr.family and math.hypot(
+            o.x_m - tr.x_m, o.z_m - tr.z_m) <= config.merge_m), None)
+        if twin is None:
+            kept.append(tr)
+            continue
+        o = kept[twin]
+        newer = tr if tr.last_seen_s >= o.last_seen_s else o
+        kept[twin] = replace(
+            o, x_m=newer.x_m, z_m=newer.z_m, vx_mps=newer.vx_mps, vz_mps=newer.vz_mps,
+            last_seen_s=max(o.last_seen_s, tr.last_seen_s), confirmed=o.confirmed or tr.confirmed,
+            hit_frames=tuple(sorted(set(o.hit_frames) | set(tr.hit_frames))),
+            types=(*o.types, *tr.types)[-20:], steps=max(o.steps or 0, tr.steps or 0) or None,
+            confidence=max(o.confidence, tr.confidence), height_m=newer.height_m,
+        )
+    return kept
 
 
 def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: TrackingConfig) -> Track:
@@ -160,7 +190,7 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         height_m=track.height_m + g * (ob.height_m - track.height_m),
         extent_m=max(track.extent_m * 0.9, ob.extent_m),
         confidence=min(1.0, track.confidence + 0.3 * ob.confidence),
-        last_seen_s=t_s, hit_frames=hits, types=(*track.types[-9:], ob.type), steps=steps,
+        last_seen_s=t_s, hit_frames=hits, types=(*track.types[-19:], ob.type), steps=steps,
         riser_m=ob.riser_m if ob.riser_m is not None else track.riser_m,
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
     )
