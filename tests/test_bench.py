@@ -71,11 +71,13 @@ def test_speed_report_has_every_stage_with_sane_numbers(
     assert total["median"] >= max(f["median"] for f in run["stages_ms"].values())
     assert total["median"] >= run["pipeline_total_ms"]["median"]
     assert math.isclose(run["fps"], 1000.0 / total["median"], rel_tol=1e-9)
+    assert 0.0 < run["cpu_ms"]["median"] <= run["cpu_ms"]["p95"]
     # a Python process with numpy, OpenCV and numba: tens to hundreds of MB, never zero
     assert 30.0 < run["peak_rss_mb"] < 8000.0
     assert len(run["warmup_ms"]) == 2
     assert report["scenarios"] == ["step_up", "box_obstacle"]
     assert report["machine"]["cpus"] >= 1
+    assert isinstance(report["machine"]["source"]["changed"], list)
 
 
 def test_speed_table_is_readable(capsys: pytest.CaptureFixture[str]) -> None:

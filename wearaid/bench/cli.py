@@ -68,7 +68,9 @@ def _peer(args: argparse.Namespace, config: Config) -> dict[str, Any]:
     names = list(args.peer_scenarios) if args.peer_scenarios else step_scenarios()
     frames = scenario_frames(names, config, args.peer_times, args.seed)
     report = compare(frames, config, PeerConfig(), progress=_progress)
-    return {"available": True, **report}
+    from wearaid.bench.speed import machine
+
+    return {"available": True, **report, "machine": machine()}
 
 
 def _daemon(args: argparse.Namespace, config_path: Path) -> dict[str, Any]:
@@ -146,6 +148,16 @@ def _print_speed(report: dict[str, Any], print_table: Any) -> None:
     )
     threads = " ".join(f"{k}={v}" for k, v in m.get("thread_env", {}).items())
     print(f"thread pools: {threads or 'library defaults (no *_NUM_THREADS set)'}")
+    source = m.get("source", {})
+    changed = source.get("changed") or []
+    print(
+        f"source: commit {source.get('commit') or '?'}"
+        + (f" with {len(changed)} changed file(s) under wearaid/" if changed else ", clean")
+    )
+    print(
+        "cpu ms (all threads) median: "
+        + ", ".join(f"{t} {_fmt(r['cpu_ms']['median'])}" for t, r in zip(tags, runs, strict=True))
+    )
 
 
 def _target(value: float, target: float | None) -> str:

@@ -185,11 +185,13 @@ def time_frames(
                 up=data[f"up_{i}"],
             )
             now_s = max(stream, 0) * bench.scenario_gap_s + t_walk
+            cpu0 = time.process_time()
             result = pipeline.process(frame)
             t0 = time.perf_counter()
             player.update(result.hazards, now_s)
             belt_state = plan_belt(result.hazards, now_s, belt_state, config.belt).state
             cue_ms = (time.perf_counter() - t0) * 1e3
+            cpu_ms = (time.process_time() - cpu0) * 1e3
             if i < warmup:
                 warmup_ms.append(result.timings_ms["total"] + cue_ms)
                 continue
@@ -197,6 +199,7 @@ def time_frames(
             record["cue_policy"] = cue_ms
             record["pipeline_total"] = result.timings_ms["total"]
             record["total"] = result.timings_ms["total"] + cue_ms
+            record["cpu"] = cpu_ms
             record["hazards_reported"] = float(len(result.hazards))
             record["stream"] = float(stream)
             records.append(record)
@@ -233,6 +236,9 @@ def summarize(
         "stages_ms": {name: median_p95(f[name] for f in frames) for name in BENCH_STAGES},
         "total_ms": total,
         "pipeline_total_ms": median_p95(f["pipeline_total"] for f in frames),
+        # CPU time of all the process's threads over the frame: less sensitive than wall time
+        # to other programs' load; above wall time when a library's threads run in parallel.
+        "cpu_ms": median_p95(f["cpu"] for f in frames),
         "fps": 1000.0 / total["median"] if total["median"] > 0 else float("nan"),
         "peak_rss_mb": float(timed["peak_rss_mb"]),
         "frames": len(frames),
@@ -317,7 +323,34 @@ def machine() -> dict[str, Any]:
         "python": platform.python_version(),
         # Thread pools change the figures a lot on a shared 2-core machine: say what was set.
         "thread_env": {k: os.environ[k] for k in THREAD_ENV if k in os.environ},
+        "source": source_state(),
     }
+
+
+def source_state() -> dict[str, Any]:
+    """The commit measured and the files changed since (others may be tuning the stages)."""
+    repo = Path(__file__).resolve().parent.parent.parent
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=repo,
+            text=True,
+            capture_output=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--", "wearaid"],
+            cwd=repo,
+            text=True,
+            capture_output=True,
+            check=True,
+            timeout=10,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "changed": []}
+    changed = [line[3:] for line in status.splitlines() if line[:2].strip()]
+    return {"commit": head, "changed": changed}
 
 
 def load_bench_json(text: str) -> SpeedBenchConfig:
