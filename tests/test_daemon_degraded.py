@@ -174,3 +174,33 @@ def test_a_dead_simulated_belt_is_plugged_back_in(degraded: Degraded) -> None:
     status = [e["status"] for e in degraded.events if e["event"] == "status"]
     assert status.index("belt_offline") < status.index("belt_restored")
     assert not any(degraded.belt[-1]["motors"])  # and off at the end
+
+
+def test_sigterm_during_start_up_exits_promptly(tmp_path: Path) -> None:
+    log_path = tmp_path / "daemon.jsonl"
+    with (tmp_path / "stderr.txt").open("wb") as stderr:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "wearaid", "run", "--config", str(REPO / "config" / "sim.yaml"),
+             "--scenario", "box_obstacle", "--out", str(tmp_path / "out"), "--log",
+             str(log_path)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr,
+        )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60.0
+        while not any(r["event"] == "starting" for r in _jsonl(log_path)):
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.02)
+        time.sleep(0.2)  # inside the cue bank's rendering (about a second or more here)
+        t_term = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10.0)
+        t_exit = time.monotonic()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, (tmp_path / "stderr.txt").read_text()[-2000:]
+    assert t_exit - t_term < 1.0
+    events = [r["event"] for r in _jsonl(log_path)]
+    assert "ready" not in events and events[-1] == "stopped"
+    assert "belt_open" not in events  # cut short while rendering, before any device opened

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from wearaid.capture.base import Imu, StereoCamera, StereoFrame
+from wearaid.depth.calibration import StereoCalibration
 from wearaid.errors import ConfigError, DataError, DeviceError, EndOfStream
 
 log = logging.getLogger(__name__)
@@ -111,6 +112,12 @@ class FrameGrabber:
             return True
         self._thread.join(join_s)
         return not self._thread.is_alive()
+
+    @property
+    def calibration(self) -> StereoCalibration | None:
+        """The calibration of the camera open now (None while there is none)."""
+        camera = self._camera
+        return camera.calibration if camera is not None else None
 
     @property
     def alive(self) -> bool:

@@ -58,7 +58,7 @@ RESTART_KEYS = ("camera", "imu", "sim", "audio", "belt.port", "belt.motors", "be
 
 
 class _Terminated(Exception):  # noqa: N818 - a control-flow signal, not a failure
-    """SIGTERM during start-up, before the loop can look at its flag."""
+    """SIGTERM during start-up: raised at a checkpoint, or inside the cue bank's rendering."""
 
 
 @dataclass
@@ -234,6 +234,7 @@ class Daemon:
         self._stop_requested = False
         self._reload_requested = False
         self._starting = True
+        self._interruptible = False  # SIGTERM raises _Terminated (only around pure rendering)
         self._events: JsonLines | None = None
         self._sink: AudioSink | None = None
         self._player: CuePlayer | None = None
@@ -296,7 +297,7 @@ class Daemon:
             self._stop_requested = True
             if self._stop_signal_s is None:
                 self._stop_signal_s = time.monotonic()
-            if self._starting:
+            if self._interruptible:
                 raise _Terminated(signal.Signals(signum).name)
 
         def on_hup(_signum: int, _frame: FrameType | None) -> None:
@@ -325,7 +326,9 @@ class Daemon:
             if cfg.daemon.annotate_every_frames > 0:
                 self._writer = _AnnotationWriter(out / "frames", cfg.daemon.annotate_queue_frames)
         self._open_audio(first=True)
+        self._checkpoint()
         self._open_belt_or_retry()
+        self._checkpoint()
         self._grabber = FrameGrabber(
             self._open_camera_and_imu,
             retry_initial_s=cfg.daemon.camera_retry_initial_s,
@@ -337,6 +340,7 @@ class Daemon:
         deadline = time.monotonic() + cfg.daemon.vision_timeout_s + 10.0
         first: CameraEvent | None = None
         while first is None and time.monotonic() < deadline:
+            self._checkpoint()
             with contextlib.suppress(queue.Empty):
                 first = self._camera_queue.get(timeout=0.05)
         now = time.monotonic()
@@ -353,6 +357,20 @@ class Daemon:
         self.notifier.ready(status)
         self._last_status_s = self._ready_s = now
 
+    def _checkpoint(self) -> None:
+        if self._stop_requested:
+            raise _Terminated("stop requested during start-up")
+
+    def _new_player(self, sink: AudioSink) -> CuePlayer:
+        # Rendering the bank takes a second or more and holds no device or child process
+        # (espeak-ng is killed by subprocess.run if interrupted): SIGTERM may cut it short.
+        self._interruptible = True
+        try:
+            self._checkpoint()
+            return CuePlayer(self.config.cues, sink)
+        finally:
+            self._interruptible = False
+
     def _open_camera_and_imu(self) -> tuple[StereoCamera, Imu | None]:
         cfg = self.config
         options: dict[str, Any] = {}
@@ -364,8 +382,6 @@ class Daemon:
         except (DeviceError, ConfigError):
             camera.close()
             raise
-        if self._pipeline is None or self._pipeline.depth_stage.calibration != camera.calibration:
-            self._pipeline = Pipeline(camera.calibration, cfg)
         return camera, imu
 
     def _open_audio(self, *, first: bool) -> bool:
@@ -384,11 +400,15 @@ class Daemon:
                            note="the belt carries every warning")  # fmt: skip
             if first:
                 # The bank is built now so the player is ready the moment a device answers.
-                self._player = CuePlayer(cfg.cues, NullSink(cfg.audio.sample_rate_hz))
+                self._player = self._new_player(NullSink(cfg.audio.sample_rate_hz))
             self._audio = _Health.OFFLINE
             return False
         if self._player is None:
-            self._player = CuePlayer(cfg.cues, sink)
+            try:
+                self._player = self._new_player(sink)
+            except BaseException:
+                sink.close()
+                raise
             report = self._player.report
             self.log.info("cue_bank", buffers=report.buffers, megabytes=report.bytes / 1e6,
                           build_s=report.build_s)  # fmt: skip
@@ -464,6 +484,12 @@ class Daemon:
             self._housekeeping(now)
 
     def _process(self, frame: StereoFrame) -> None:
+        calibration = self._grabber.calibration if self._grabber is not None else None
+        if calibration is not None and (
+            self._pipeline is None or self._pipeline.depth_stage.calibration is not calibration
+        ):
+            # a camera (re)opened: its own calibration, and a fresh stream
+            self._pipeline = Pipeline(calibration, self.config)
         if self._pipeline is None:
             return
         try:
@@ -839,6 +865,11 @@ class Daemon:
         for thread in (self._belt_opener, self._replug, self._reload_thread):
             if thread is not None:
                 thread.join(join_s)
+        with contextlib.suppress(queue.Empty):
+            while True:  # a belt opened while we were stopping: close it too
+                late = self._belt_queue.get_nowait()
+                if isinstance(late, HapticBelt) and late is not self._belt:
+                    late.close()
         if self._sink is not None:
             self._sink.close()
         if self._belt is not None:
