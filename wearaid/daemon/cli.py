@@ -24,6 +24,7 @@ def _run(args: argparse.Namespace) -> int:
         options,
         log_path=Path(args.log) if args.log and args.log != "-" else None,
         summary_out=sys.stderr,
+        exit_on_signal=True,
     )
 
 

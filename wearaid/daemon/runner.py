@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import math
+import os
 import queue
 import signal
 import sys
@@ -270,6 +271,11 @@ class Daemon:
         self.final_summary: dict[str, Any] | None = None
 
     # -- the run ----------------------------------------------------------------------------
+
+    @property
+    def stopped_by_signal(self) -> bool:
+        """Whether SIGTERM or SIGINT stopped the run (not the end of a finite source)."""
+        return self._stop_signal_s is not None
 
     def stop_requested(self) -> bool:
         """Whether SIGTERM/SIGINT (or the end of the walk) asked the daemon to stop."""
@@ -977,8 +983,16 @@ def _library_logs(log: Log) -> Iterator[None]:
 
 def run_daemon(options: RunOptions, *, log_path: Path | None = None,
                summary_out: IO[str] | None = None,
-               on_config: Callable[[Config], None] | None = None) -> int:  # fmt: skip
+               on_config: Callable[[Config], None] | None = None,
+               exit_on_signal: bool = False) -> int:  # fmt: skip
     """Load the config, run the daemon, print the summary; the exit status.
+
+    Parameters
+    ----------
+    exit_on_signal : after a stop by SIGTERM/SIGINT, end the process at once with
+        ``os._exit`` once everything is closed and flushed. The interpreter's own teardown of
+        numpy, OpenCV and numba took 0.3-0.5 s here, half of the one second systemd is
+        promised; nothing is left for it to do. For the command line only.
 
     Raises
     ------
@@ -1010,4 +1024,9 @@ def run_daemon(options: RunOptions, *, log_path: Path | None = None,
     if summary_out is not None:
         print(format_summary(daemon.final_summary or daemon.summary()), file=summary_out,
               flush=True)  # fmt: skip
+    if exit_on_signal and daemon.stopped_by_signal:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):
+                stream.flush()
+        os._exit(status)
     return status
