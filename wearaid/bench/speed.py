@@ -184,7 +184,7 @@ def time_frames(
                 index=i,
                 up=data[f"up_{i}"],
             )
-            now_s = max(stream, 0) * bench.scenario_gap_s + t_walk
+            now_s = (stream + 1) * bench.scenario_gap_s + t_walk  # warm-up is stream -1
             cpu0 = time.process_time()
             result = pipeline.process(frame)
             t0 = time.perf_counter()
