@@ -58,6 +58,7 @@ depth:
   speckle_window_size: 100
   speckle_range: 2
   texture_threshold: 1.5
+  border_margin_px: 2
   mode: sgbm_3way
   min_range_m: 0.3
   max_range_m: 6.0
@@ -100,6 +101,7 @@ hazards:
     obstacle_noise_m: 0.012
     obstacle_min_extent_m: 0.12
     obstacle_min_vertical_share: 0.3
+    obstacle_min_size_m: 0.1
     obstacle_max_height_m: 1.2
     head_max_height_m: 2.1
     head_clearance_m: 0.4
@@ -116,6 +118,7 @@ hazards:
     gate_per_m: 0.12
     merge_m: 0.6
     confirm_hits: 3
+    confirm_hits_fall: 2
     confirm_window: 6
     hold_s: 1.2
     position_gain: 0.5

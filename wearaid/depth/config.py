@@ -40,6 +40,10 @@ class DepthConfig:
         "unknown (sky, blank walls: matching there is a guess); 0 disables",
         unit="grey levels/px", min=0.0, max=100.0,
     )
+    border_margin_px: int = param(
+        2, help="rows beyond half the block at the image's top and bottom left unknown",
+        unit="px", min=0, max=64,
+    )
     mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
     min_range_m: float = param(
         0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0

@@ -136,6 +136,10 @@ class DepthStage:
         raw = np.asarray(self._matcher.compute(left, right))
         disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
         disp[raw <= self.config.min_disparity * 16] = np.nan
+        # The matching window hangs over the image's top and bottom there: no real match.
+        border = self.config.block_size // 2 + self.config.border_margin_px
+        disp[:border] = np.nan
+        disp[disp.shape[0] - border :] = np.nan
         if self.config.texture_threshold > 0:
             # Where there is no texture to match, SGBM still returns a (smoothed) guess.
             grad = np.abs(np.asarray(cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3))) * 0.25

@@ -65,6 +65,9 @@ class RuleConfig:
         0.3, help="share of an obstacle's points on upright surfaces (a far, noisy level is "
         "mostly level)", min=0.0, max=1.0,
     )
+    obstacle_min_size_m: float = param(0.1, help="an obstacle is at least this wide (a head "
+                                       "obstacle: wide or tall); smaller blobs are stereo "
+                                       "mismatches", unit="m", min=0.0, max=2.0)
     obstacle_max_height_m: float = param(1.2, help="top of the obstacle band (a cane's reach)",
                                          unit="m", min=0.5, max=2.0)
     head_max_height_m: float = param(2.1, help="top of the head-level band", unit="m", min=1.5,
@@ -97,6 +100,9 @@ class TrackingConfig:
     merge_m: float = param(0.6, help="tracks of one family closer than this are merged",
                            unit="m", min=0.0, max=5.0)
     confirm_hits: int = param(3, help="detections that confirm a track", min=1, max=100)
+    confirm_hits_fall: int = param(2, help="detections that confirm a step down, stairs down "
+                                   "or drop-off (a missed one is a fall: confirmed sooner)",
+                                   min=1, max=100)
     confirm_window: int = param(6, help="frames within which those detections must fall",
                                 min=1, max=200)
     hold_s: float = param(1.2, help="a track unseen this long is dropped (it coasts until then)",

@@ -371,7 +371,7 @@ def _obstacles(
         vertical = float(np.mean(label[members] == VERTICAL))
         if np.ptp(rise[members]) < cfg.obstacle_min_extent_m or (
             vertical < cfg.obstacle_min_vertical_share
-        ):
+        ) or np.ptp(x[members]) < cfg.obstacle_min_size_m:
             continue  # a blob at one height, or mostly level: noise or a far level, not a thing
         dist = np.hypot(x[members], z[members])
         i = int(np.argmin(dist))
@@ -397,8 +397,8 @@ def _obstacles(
         members = head & (cell_lab == k)
         if members.sum() < cfg.min_obstacle_points or (
             np.mean(label[members] == VERTICAL) < cfg.obstacle_min_vertical_share
-        ):
-            continue
+        ) or max(np.ptp(x[members]), np.ptp(rise[members])) < cfg.obstacle_min_size_m:
+            continue  # too few, too level, or too small to be a real thing (a mismatch blob)
         dist = np.hypot(x[members], z[members])
         i = int(np.argmin(dist))
         bottom = float(np.percentile(rise[members], 5))

@@ -126,7 +126,8 @@ def update_tracks(
             vz_mps=0.0, height_m=ob.height_m, extent_m=ob.extent_m, confidence=ob.confidence,
             first_seen_s=t_s, last_seen_s=t_s, last_update_s=t_s, hit_frames=(frame,),
             types=(ob.type,), steps=ob.steps, riser_m=ob.riser_m, tread_m=ob.tread_m,
-            confirmed=config.confirm_hits <= 1,
+            confirmed=(config.confirm_hits_fall if FAMILY[ob.type] == "down"
+                       else config.confirm_hits) <= 1,
         ))
         next_id += 1
     tracks = _merge_duplicates(tracks, config)
@@ -181,7 +182,8 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         if speed > cfg.max_speed_mps:
             vx, vz = vx * cfg.max_speed_mps / speed, vz * cfg.max_speed_mps / speed
     hits = (*(f for f in track.hit_frames if frame - f < cfg.confirm_window), frame)
-    confirmed = track.confirmed or len(hits) >= cfg.confirm_hits
+    needed = cfg.confirm_hits_fall if track.family == "down" else cfg.confirm_hits
+    confirmed = track.confirmed or len(hits) >= needed
     steps = track.steps
     if ob.steps is not None:
         steps = max(steps or 0, ob.steps)
