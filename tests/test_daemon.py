@@ -251,8 +251,11 @@ def test_frame_to_cue_latency_is_measured_from_capture(walk: Walk) -> None:
     assert summary["frame_to_cue_ms"]["n"] == len(lat)
     assert summary["frame_to_cue_ms"]["max"] == pytest.approx(max(lat), abs=0.05)
     assert summary["frames_processed"] > 20
-    # every frame read was processed or dropped as stale, but for one left when it stopped
-    handled = summary["frames_processed"] + summary["frames_dropped"] + summary["bad_frames"]
+    # every frame read was processed (the first to warm the stages up) or dropped as stale,
+    # but for one left when it stopped
+    assert summary["frames_warm_up"] == 1
+    handled = (summary["frames_processed"] + summary["frames_warm_up"]
+               + summary["frames_dropped"] + summary["bad_frames"])  # fmt: skip
     assert handled <= summary["frames_read"] <= handled + 1
     assert summary["hazards_met"].get("obstacle", 0) >= 1
     assert set(summary["stage_ms"]) >= {"disparity", "clustering", "hazards", "total"}

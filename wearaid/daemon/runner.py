@@ -85,6 +85,7 @@ class RunStats:
     """Counts and figures that end up in summary.json."""
 
     frames_processed: int = 0
+    warm_up_frames: int = 0
     bad_frames: int = 0
     hazard_reports: int = 0
     tracks: dict[str, set[int]] = field(default_factory=dict)
@@ -352,6 +353,9 @@ class Daemon:
         now = time.monotonic()
         if first is not None:
             self._on_camera_event(first, now)
+        if first is not None and first.state is CameraState.STREAMING:
+            self._warm_up()
+            now = time.monotonic()
         if self._vision is not _Health.OK:
             self._set_vision_offline(now, first.error if first else "no frame at start")
         self._drain_belt_queue(now)
@@ -362,6 +366,29 @@ class Daemon:
         self.log.info("ready", status=status)
         self.notifier.ready(status)
         self._last_status_s = self._ready_s = now
+
+    def _warm_up(self) -> None:
+        """Run the first frame through the stages once, then forget it, before READY.
+
+        numba loads its compiled kernels on their first call (about 0.5 s here): that frame
+        would otherwise be a stale outlier in the latency and a late first warning.
+        """
+        if self._grabber is None:
+            return
+        frame = self._grabber.take(2.0)
+        calibration = self._grabber.calibration
+        if frame is None or calibration is None:
+            return
+        self._pipeline = Pipeline(calibration, self.config)
+        t0 = time.monotonic()
+        try:
+            check_frame(frame, calibration)
+            self._pipeline.process(frame)
+        except DataError as exc:
+            self.log.warning("bad_frame", index=frame.index, error=str(exc), warm_up=True)
+        self._pipeline.reset()
+        self.stats.warm_up_frames += 1
+        self.log.info("warmed_up", frame=frame.index, took_s=round(time.monotonic() - t0, 3))
 
     def _checkpoint(self) -> None:
         if self._stop_requested:
@@ -913,6 +940,7 @@ class Daemon:
             "wall_s": round(time.monotonic() - self._started_s, 3),
             "frames_read": g.frames_read if g else 0,
             "frames_processed": s.frames_processed,
+            "frames_warm_up": s.warm_up_frames,
             "frames_dropped": g.frames_dropped if g else 0,
             "frames_skipped_by_source": g.frames_skipped if g else 0,
             "bad_frames": s.bad_frames + (g.bad_frames if g else 0),
