@@ -79,3 +79,55 @@ def stepped_cloud(
     label[~np.isfinite(pts[..., 2])] = 0
     up = R.T @ np.array([0.0, 1.0, 0.0])
     return pts.astype(np.float32), label, up, K
+
+
+def ramp_cloud(
+    z_start_m: float,
+    z_end_m: float,
+    rise_m: float,
+    *,
+    camera_height_m: float = 1.6,
+    pitch_deg: float = 30.0,
+    width: int = 320,
+    height: int = 240,
+    hfov_deg: float = 66.0,
+    max_range_m: float = 6.0,
+) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]:
+    """A level ground that ramps up by ``rise_m`` between two distances, then stays level.
+
+    Returns the (H, W, 3) float32 cloud, the true up vector and K (rays marched, then bisected).
+    """
+    f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    u, v = np.meshgrid(np.arange(width), np.arange(height))
+    rays = np.stack([(u - K[0, 2]) / f, (v - K[1, 2]) / f, np.ones_like(u, dtype=float)], -1)
+    p = math.radians(pitch_deg)
+    R = np.stack(
+        [
+            np.array([1.0, 0.0, 0.0]),
+            np.array([0.0, -math.cos(p), -math.sin(p)]),
+            np.array([0.0, -math.sin(p), math.cos(p)]),
+        ],
+        axis=1,
+    )
+    d = rays @ R.T
+
+    def surface(zw: NDArray[np.float64]) -> NDArray[np.float64]:
+        frac = np.clip((zw - z_start_m) / (z_end_m - z_start_m), 0.0, 1.0)
+        return frac * rise_m
+
+    def above(t: NDArray[np.float64]) -> NDArray[np.bool_]:
+        yw = camera_height_m + t * d[..., 1]
+        return np.asarray(yw > surface(t * d[..., 2]))
+
+    lo = np.zeros(d.shape[:2])
+    hi = np.full(d.shape[:2], 40.0)
+    hit = ~above(hi)
+    for _ in range(50):
+        mid = (lo + hi) / 2
+        up_ = above(mid)
+        lo = np.where(up_, mid, lo)
+        hi = np.where(up_, hi, mid)
+    pts = rays * hi[..., None]
+    pts[~hit | (pts[..., 2] > max_range_m)] = np.nan
+    return pts.astype(np.float32), R.T @ np.array([0.0, 1.0, 0.0]), K

@@ -253,7 +253,8 @@ def detect_hazards(
             kind = HazardType.STAIRS_UP if upward else HazardType.STAIRS_DOWN
             observations.append(Observation(
                 kind, ex, ez, float(chain[-1].rise_m), width, conf, steps=len(chain),
-                riser_m=float(np.mean(np.abs(rises))), tread_m=float(np.mean(treads)),
+                # Medians: one link (the first, where the ground meets it) may be off.
+                riser_m=float(np.median(np.abs(rises))), tread_m=float(np.median(treads)),
             ))
         else:
             kind = HazardType.STEP_UP if upward else HazardType.STEP_DOWN

@@ -1,0 +1,167 @@
+"""The hazard layer: rules on exact geometry, the tracker, simulated walks and real stairs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scenes import ramp_cloud, stepped_cloud
+
+from wearaid.config import CONFIG_DIR, load_config
+from wearaid.hazards.config import TrackingConfig
+from wearaid.hazards.rules import GroundState, Observation, detect_hazards
+from wearaid.hazards.tracking import TrackerState, update_tracks
+from wearaid.hazards.types import HazardType
+from wearaid.planes.detector import detect_planes
+
+CONFIG = load_config(CONFIG_DIR / "sim.yaml")
+
+
+def _hazards(
+    points: NDArray[np.float32], up: NDArray[np.float64], K: NDArray[np.float64]
+) -> list[Observation]:
+    model = detect_planes(points, CONFIG.planes, up, K=K, expected_camera_height_m=1.6)
+    found, ground = detect_hazards(model, points, GroundState(1.6), CONFIG.hazards, K)
+    assert ground.seen
+    assert ground.camera_height_m == pytest.approx(1.6, abs=0.03)
+    return found
+
+
+def _only(found: list[Observation], kind: HazardType) -> Observation:
+    assert [o.type for o in found] == [kind], found
+    return found[0]
+
+
+def test_step_up_edge_height_and_bearing() -> None:
+    points, _, up, K = stepped_cloud([3.0], [0.15], noise_at_1m=0.003, seed=1)
+    step = _only(_hazards(points, up, K), HazardType.STEP_UP)
+    assert step.distance_m == pytest.approx(3.0, abs=0.1)
+    assert step.height_m == pytest.approx(0.15, abs=0.02)
+    assert abs(math.degrees(math.atan2(step.x_m, step.z_m))) < 10.0
+
+
+def test_step_down_edge_and_fall() -> None:
+    points, _, up, K = stepped_cloud([2.5], [-0.15], noise_at_1m=0.003, seed=2)
+    step = _only(_hazards(points, up, K), HazardType.STEP_DOWN)
+    assert step.distance_m == pytest.approx(2.5, abs=0.1)
+    assert step.height_m == pytest.approx(-0.15, abs=0.02)
+
+
+def test_stairs_up_count_riser_and_tread() -> None:
+    edges = [2.0, 2.3, 2.6, 2.9]
+    points, _, up, K = stepped_cloud(edges, [0.17, 0.34, 0.51, 0.68], noise_at_1m=0.0015, seed=3)
+    flight = _only(_hazards(points, up, K), HazardType.STAIRS_UP)
+    assert flight.steps == 4
+    assert flight.riser_m == pytest.approx(0.17, abs=0.02)
+    assert flight.tread_m == pytest.approx(0.30, abs=0.03)
+    assert flight.distance_m == pytest.approx(2.0, abs=0.1)
+
+
+def test_an_edge_with_nothing_beyond_is_a_drop_off() -> None:
+    # The level 2 m below first shows beyond 6 m: within range, nothing is seen past the edge.
+    points, _, up, K = stepped_cloud([3.0], [-2.0], noise_at_1m=0.003, seed=4)
+    drop = _only(_hazards(points, up, K), HazardType.DROP_OFF)
+    assert drop.distance_m == pytest.approx(3.0, abs=0.15)
+    assert drop.height_m < -0.4
+
+
+def test_a_walkable_ramp_is_not_a_hazard() -> None:
+    points, up, K = ramp_cloud(2.5, 5.5, 0.25)  # 1:12
+    assert _hazards(points, up, K) == []
+
+
+def test_a_steep_rise_is_not_called_walkable() -> None:
+    points, _, up, K = stepped_cloud([2.5], [0.6], noise_at_1m=0.003, seed=5)
+    found = _hazards(points, up, K)
+    assert HazardType.STEP_UP not in [o.type for o in found]
+
+
+def _obs(kind: HazardType, z: float, x: float = 0.0) -> Observation:
+    return Observation(kind, x, z, 0.15, 1.0, 0.8)
+
+
+def test_tracker_confirms_then_holds_then_drops() -> None:
+    cfg = TrackingConfig()
+    state = TrackerState()
+    reports = []
+    t = 0.0
+    for i in range(6):  # approaching at 1 m/s, 15 fps
+        t = i / 15
+        state, out = update_tracks(state, [_obs(HazardType.STEP_UP, 4.0 - t)], t, cfg)
+        reports.append(out)
+    assert [len(r) for r in reports] == [0, 0, 1, 1, 1, 1]
+    ids = {r[0].track_id for r in reports if r}
+    assert len(ids) == 1
+    # Unseen: still reported (coasting toward the walker) until hold_s has passed.
+    last = reports[-1][0]
+    state, out = update_tracks(state, [], t + 0.5, cfg)
+    assert [h.track_id for h in out] == [last.track_id]
+    assert out[0].distance_m < last.distance_m
+    state, out = update_tracks(state, [], t + cfg.hold_s + 0.1, cfg)
+    assert out == []
+
+
+def test_tracker_keeps_one_id_through_a_missed_frame_and_a_type_change() -> None:
+    cfg = TrackingConfig()
+    state = TrackerState()
+    kinds = [HazardType.STEP_UP] * 3 + [HazardType.STAIRS_UP] * 4
+    ids = set()
+    for i, kind in enumerate(kinds):
+        obs = [] if i == 3 else [_obs(kind, 3.5 - i / 15)]
+        state, out = update_tracks(state, obs, i / 15, cfg)
+        ids |= {h.track_id for h in out}
+    assert len(ids) == 1
+    assert out[0].type == HazardType.STAIRS_UP
+
+
+def test_falls_are_confirmed_sooner_and_noise_never() -> None:
+    cfg = TrackingConfig()
+    state, out = update_tracks(TrackerState(), [_obs(HazardType.STEP_DOWN, 3.0)], 0.0, cfg)
+    assert out == []
+    state, out = update_tracks(state, [_obs(HazardType.STEP_DOWN, 2.95)], 1 / 15, cfg)
+    assert [h.type for h in out] == [HazardType.STEP_DOWN]
+    # A one-frame blip of an obstacle is never reported.
+    state = TrackerState()
+    seen = []
+    for i in range(10):
+        obs = [_obs(HazardType.OBSTACLE, 2.0)] if i == 0 else []
+        state, out = update_tracks(state, obs, i / 15, cfg)
+        seen += out
+    assert seen == []
+
+
+@pytest.mark.parametrize("name", ["curb_down", "box_obstacle"])
+def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
+    from wearaid.evaluate.hazards import evaluate_walk
+
+    measures, _ = evaluate_walk(name, CONFIG)
+    assert measures["recall"] == 1.0
+    assert measures["first_detection_m"] >= 3.0
+    assert measures["distance_error_m"] < 0.15
+    assert measures["false_alarms"] <= 1
+
+
+def test_hazard_free_walk_stays_silent() -> None:
+    from wearaid.evaluate.hazards import evaluate_walk
+
+    measures, _ = evaluate_walk("flat_sidewalk", CONFIG)
+    assert measures["tracks"] == 0
+
+
+def test_kinect_stairs_up(shared_data: Path, tmp_path: Path) -> None:
+    from wearaid.evaluate.frames import import_kinect_stairs, load_labelled_frame
+    from wearaid.evaluate.hazards import hazards_in_frame
+
+    paths = import_kinect_stairs(shared_data / "kinect2_stairs", tmp_path)
+    frame = load_labelled_frame(next(p for p in paths if p.stem.endswith("0001")))
+    flights = [o for o in hazards_in_frame(frame, CONFIG) if o.type == HazardType.STAIRS_UP]
+    assert len(flights) == 1
+    flight = flights[0]
+    # shared/data/README.md: 4 steps, risers 0.110 0.110 0.112 0.104, treads 0.280 0.277
+    # 0.270 0.283 (the authors' own estimate).
+    assert flight.steps == 4
+    assert flight.riser_m == pytest.approx(np.mean([0.110, 0.110, 0.112, 0.104]), abs=0.02)
+    assert flight.tread_m == pytest.approx(np.mean([0.280, 0.277, 0.270, 0.283]), abs=0.025)
