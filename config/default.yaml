@@ -432,6 +432,7 @@ belt:
 
 daemon:
   frame_wait_s: 0.05
+  camera_open_timeout_s: 10.0
   vision_timeout_s: 1.0
   camera_retry_initial_s: 0.5
   camera_retry_max_s: 8.0

@@ -204,3 +204,58 @@ def test_sigterm_during_start_up_exits_promptly(tmp_path: Path) -> None:
     events = [r["event"] for r in _jsonl(log_path)]
     assert "ready" not in events and events[-1] == "stopped"
     assert "belt_open" not in events  # cut short while rendering, before any device opened
+
+
+def test_a_belt_missing_at_start_is_announced_then_opened_when_plugged_in(tmp_path: Path) -> None:
+    from firmware_bridge.spawn import spawn_emulator
+
+    port = tmp_path / "wearaid-belt"  # nothing there yet
+    config = tmp_path / "wearaid.yaml"
+    config.write_text(
+        f"extends: {REPO / 'config' / 'sim.yaml'}\nbelt: {{port: {port}}}\n"
+        "daemon: {belt_retry_initial_s: 0.2, belt_retry_max_s: 0.4}\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    log_path = tmp_path / "daemon.jsonl"
+    with (tmp_path / "stderr.txt").open("wb") as stderr:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",
+             "box_obstacle", "--out", str(out), "--log", str(log_path)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr,
+        )  # fmt: skip
+    emulator = None
+    try:
+        deadline = time.monotonic() + 60.0
+        while not any(r["event"] == "ready" for r in _jsonl(log_path)):
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.05)
+        # sound alone until the obstacle has been cued
+        deadline = time.monotonic() + 8.0
+        while not any(e["event"] == "cue" and e["name"] == "obstacle"
+                      for e in _jsonl(out / "events.jsonl")):  # fmt: skip
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        t_plug = time.monotonic()
+        emulator = spawn_emulator(motors=8, link_path=port)  # the belt plugged in
+        on = emulator.wait_for(lambda s: any(s.motors), 6.0)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if emulator is not None:
+            emulator.stop()
+    assert proc.returncode == 0, (tmp_path / "stderr.txt").read_text()[-2000:]
+    log = _jsonl(log_path)
+    ready = next(r for r in log if r["event"] == "ready")
+    assert ready["status"] == "degraded: belt offline"
+    missing = [r for r in log if r["event"] == "belt_offline"]
+    assert missing and str(port) in missing[0]["error"] and "does not exist" in missing[0]["error"]
+    assert not (out / "belt.jsonl").exists()  # no emulator stood in for the missing belt
+    opened = [r for r in log if r["event"] == "belt_open"]
+    assert len(opened) == 1 and opened[0]["t_s"] > t_plug
+    assert on is not None and on.t > t_plug  # the daemon drove the belt once it was there
+    status = [e["status"] for e in _jsonl(out / "events.jsonl") if e["event"] == "status"]
+    assert status[:1] == ["belt_offline"] and "belt_restored" in status

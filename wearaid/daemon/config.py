@@ -19,6 +19,14 @@ class DaemonConfig:
         min=0.005,
         max=0.5,
     )
+    camera_open_timeout_s: float = param(
+        10.0,
+        help="at start, wait this long for the camera's first frame (or failure) before "
+        "announcing vision offline and READY",
+        unit="s",
+        min=0.1,
+        max=120.0,
+    )
     vision_timeout_s: float = param(
         1.0,
         help="no frame for this long while the camera is open: vision is announced offline",

@@ -234,6 +234,7 @@ class Daemon:
         self.progress = progress
         self.stats = RunStats()
         self._stop_requested = False
+        self._closing = threading.Event()  # set when shutting down: wakes the workers
         self._reload_requested = False
         self._starting = True
         self._interruptible = False  # SIGTERM raises _Terminated (only around pure rendering)
@@ -277,10 +278,6 @@ class Daemon:
     def stopped_by_signal(self) -> bool:
         """Whether SIGTERM or SIGINT stopped the run (not the end of a finite source)."""
         return self._stop_signal_s is not None
-
-    def stop_requested(self) -> bool:
-        """Whether SIGTERM/SIGINT (or the end of the walk) asked the daemon to stop."""
-        return self._stop_requested
 
     def run(self) -> int:
         """Run until SIGTERM/SIGINT (or the end of a finite source); return the exit status."""
@@ -344,12 +341,12 @@ class Daemon:
         )
         self._grabber.start()
         # READY only once the camera has either streamed or failed (then announced).
-        deadline = time.monotonic() + cfg.daemon.vision_timeout_s + 10.0
+        deadline = time.monotonic() + cfg.daemon.camera_open_timeout_s
         first: CameraEvent | None = None
         while first is None and time.monotonic() < deadline:
             self._checkpoint()
             with contextlib.suppress(queue.Empty):
-                first = self._camera_queue.get(timeout=0.05)
+                first = self._camera_queue.get(timeout=cfg.daemon.frame_wait_s)
         now = time.monotonic()
         if first is not None:
             self._on_camera_event(first, now)
@@ -375,7 +372,7 @@ class Daemon:
         """
         if self._grabber is None:
             return
-        frame = self._grabber.take(2.0)
+        frame = self._grabber.take(self.config.daemon.camera_open_timeout_s)
         calibration = self._grabber.calibration
         if frame is None or calibration is None:
             return
@@ -479,12 +476,7 @@ class Daemon:
     def _retry_belt(self, log_path: Path | None) -> None:
         cfg = self.config.daemon
         delay = cfg.belt_retry_initial_s
-        while not self.stop_requested():
-            deadline = time.monotonic() + delay
-            while time.monotonic() < deadline:
-                if self.stop_requested():
-                    return
-                time.sleep(0.05)
+        while not self._closing.wait(delay):
             try:
                 belt = open_belt(self.config.belt, emulator_log=log_path,
                                  on_state_change=self._belt_queue.put)  # fmt: skip
@@ -826,7 +818,9 @@ class Daemon:
             and self._grabber is not None
             and self._grabber.alive
             and self._grabber.last_attempt_s is not None
-            and now - self._grabber.last_attempt_s <= cfg.camera_retry_max_s + interval + 1.0
+            # the retry loop is alive: its latest attempt is no older than its longest wait
+            and now - self._grabber.last_attempt_s
+            <= cfg.camera_retry_max_s + cfg.watchdog_max_frame_gap_s
         )
         if flowing or retrying:
             self._last_watchdog_s = now
@@ -877,6 +871,7 @@ class Daemon:
     def _shutdown(self) -> None:
         stopping_s = time.monotonic()
         self._stop_requested = True
+        self._closing.set()
         self.notifier.stopping()
         self.log.info(
             "stopping",
