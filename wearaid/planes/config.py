@@ -74,7 +74,7 @@ class ClusterConfig:
                                      "correct the up vector", min=10, max=10000000)
     up_near_range_m: float = param(3.0, help="the ground is fitted out to this depth to refine "
                                    "the up vector", unit="m", min=0.5, max=20.0)
-    up_recluster_deg: float = param(0.5, help="cluster again when the up vector was corrected "
+    up_recluster_deg: float = param(1.0, help="cluster again when the up vector was corrected "
                                     "by more than this", unit="deg", min=0.01, max=30.0)
     candidates: int = param(5, help="planes each point may choose among (its cell's and "
                             "neighbours')", min=1, max=27)
@@ -100,6 +100,8 @@ class ClusterConfig:
     min_plane_separation_m: float = param(0.035, help="parallel planes closer than this are "
                                           "one (below the 4 cm smallest step)", unit="m",
                                           min=0.005, max=0.5)
+    max_offset_peaks: int = param(24, help="strongest offset-vote peaks examined per "
+                                  "orientation cluster", min=1, max=1000)
     min_plane_points: int = param(60, help="a plane or segment needs this many points",
                                   min=3, max=100000)
     point_inlier_m: float = param(0.03, help="a point joins a nearby plane within this "

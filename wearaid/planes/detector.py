@@ -142,13 +142,24 @@ def _offset_peaks(
     grid = np.arange(lo, hi + cfg.offset_bin_m, cfg.offset_bin_m)
     if len(grid) > 4000:  # a pathological spread: coarsen rather than blow up
         grid = np.linspace(lo, hi, 4000)
-    z = (grid[None, :] - values[:, None]) / sigmas[:, None]
     # Normalised kernels: a precise voxel votes a sharp, tall peak; a noisy far one a low bump.
-    density = ((weights / sigmas)[:, None] * np.exp(-0.5 * z * z)).sum(axis=0)
+    # Votes are binned per class of similar width and each class blurred with its kernel,
+    # which costs the bins, not voxels x bins.
+    density = np.zeros(len(grid))
+    step = grid[1] - grid[0] if len(grid) > 1 else cfg.offset_bin_m
+    idx = np.clip(np.round((values - grid[0]) / step).astype(np.int64), 0, len(grid) - 1)
+    classes = np.minimum(np.floor(np.log2(sigmas / sigmas.min())).astype(np.int64), 5)
+    for k in np.unique(classes):
+        sel = classes == k
+        sigma_k = float(np.mean(sigmas[sel]))
+        votes = np.bincount(idx[sel], weights=weights[sel] / sigma_k, minlength=len(grid))
+        half = max(1, int(np.ceil(3 * sigma_k / step)))
+        taps = np.arange(-half, half + 1) * step / sigma_k
+        density += np.convolve(votes, np.exp(-0.5 * taps * taps))[half : half + len(grid)]
     # Local maxima, strongest first, suppressed within the minimum plane separation.
     is_max = np.r_[False, (density[1:-1] >= density[:-2]) & (density[1:-1] > density[2:]), False]
     cand = np.flatnonzero(is_max)
-    cand = cand[np.argsort(-density[cand])]
+    cand = cand[np.argsort(-density[cand])][: cfg.max_offset_peaks]
     peaks: list[float] = []
     for idx in cand:
         pos = grid[idx]
@@ -185,11 +196,12 @@ def _azimuth_peaks(
     kernel = np.array([0.25, 0.5, 1.0, 0.5, 0.25])
     padded = np.concatenate([hist[-2:], hist, hist[:2]])
     smooth = np.convolve(padded, kernel, mode="same")[2:-2]
-    order = np.argsort(-smooth)
+    # Circular local maxima, strongest first.
+    is_max = (smooth > 0) & (smooth >= np.roll(smooth, 1)) & (smooth >= np.roll(smooth, -1))
+    order = np.flatnonzero(is_max)
+    order = order[np.argsort(-smooth[order])][: cfg.max_offset_peaks]
     peaks: list[float] = []
     for idx in order:
-        if smooth[idx] <= 0:
-            break
         pos = (idx + 0.5) * 180.0 / n_bins
         if all(_axis_diff(pos, p) >= cfg.azimuth_window_deg for p in peaks):
             near = _axis_diff(azimuth_deg, pos) <= cfg.azimuth_window_deg
@@ -382,7 +394,7 @@ def _refined_up(
     mask = near & (point_plane == ground)
     if mask.sum() < cfg.up_min_plane_points:
         return up
-    p = points[mask].astype(np.float64)
+    p = points[mask][::4].astype(np.float64)  # a quarter of thousands of points is plenty
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0]
     normal, _ = plane_from_abc(abc[None, :])
