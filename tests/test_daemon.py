@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ REPO = Path(__file__).resolve().parent.parent
 SLOW_CRATE = """\
 name: slow_crate
 description: a crate 3 m ahead, approached slowly (daemon tests)
-walk: {speed_mps: 0.2, duration_s: 30, head: {bob_m: 0.01, pitch_deg: 1, roll_deg: 1, yaw_deg: 2}}
+walk: {speed_mps: 0.1, duration_s: 40, head: {bob_m: 0.01, pitch_deg: 1, roll_deg: 1, yaw_deg: 2}}
 ground: {height_m: 0.0, texture: concrete}
 objects:
   - {type: box, min: [-0.35, 0.0, 3.0], max: [0.35, 0.6, 3.5], yaw_deg: 0, texture: wood}
@@ -53,22 +54,40 @@ def _config_text(belt_port: str, extra: str = "") -> str:
 
 @dataclass
 class Notify:
-    """Datagrams received on the NOTIFY_SOCKET, with the test's receive times."""
+    """Datagrams received on the NOTIFY_SOCKET, stamped on arrival by a reader thread.
+
+    The thread keeps reading while the test blocks on the emulator, so the times are those
+    the daemon sent them at (give or take the scheduler), as systemd would see them.
+    """
 
     sock: socket.socket
     messages: list[tuple[float, str]] = field(default_factory=list)
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
 
-    def pump(self, until_s: float, proc: subprocess.Popen[bytes] | None = None) -> None:
-        while True:
-            left = until_s - time.monotonic()
-            if left <= 0 or (proc is not None and proc.poll() is not None):
-                return
-            self.sock.settimeout(min(left, 0.05))
+    def start(self) -> None:
+        self.sock.settimeout(0.05)
+        self._thread = threading.Thread(target=self._read, name="test-notify", daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
             try:
                 data = self.sock.recv(4096)
             except TimeoutError:
                 continue
             self.messages.append((time.monotonic(), data.decode()))
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        self.sock.close()
+
+    def pump(self, until_s: float, proc: subprocess.Popen[bytes] | None = None) -> None:
+        """Wait until ``until_s`` (or the daemon's exit)."""
+        while time.monotonic() < until_s and (proc is None or proc.poll() is None):
+            time.sleep(min(0.05, max(0.0, until_s - time.monotonic())))
 
     def wait_for(
         self, field_: str, timeout_s: float, proc: subprocess.Popen[bytes], count: int = 1
@@ -107,7 +126,9 @@ def _start_daemon(
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr, env=env,
     )  # fmt: skip
     stderr.close()
-    return proc, Notify(sock), out
+    notify = Notify(sock)
+    notify.start()
+    return proc, notify, out
 
 
 @dataclass
@@ -122,6 +143,7 @@ class Walk:
     belt_log: list[MotorState]
     failsafes_before_term: int
     failsafes_after: int
+    motor_on_at_term: bool
     t_ready: float
     t_kill: float
     t_replug: float
@@ -171,7 +193,7 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Walk]:
         notify.pump(time.monotonic() + 1.0, proc)
         # SIGTERM while a motor is running, so "all off" is the daemon's doing.
         after = len(emulator.log)
-        emulator.wait_for(lambda s: any(s.motors), 3.0, after=after)
+        running = emulator.wait_for(lambda s: any(s.motors), 6.0, after=after)
         failsafes_before = emulator.stderr_text.count("failsafe")
         t_term = time.monotonic()
         proc.send_signal(signal.SIGTERM)
@@ -181,14 +203,15 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Walk]:
             proc.kill()
             proc.wait()
         t_exit = time.monotonic()
-        notify.pump(time.monotonic() + 0.1)
         time.sleep(0.6)  # longer than the belt's fail-safe: it would have tripped by now
+        notify.close()
         failsafes_after = emulator.stderr_text.count("failsafe")
         yield Walk(
             returncode=proc.returncode, notify=notify, out=out,
             log=_read_jsonl(tmp / "daemon.jsonl"), events=_read_jsonl(out / "events.jsonl"),
             belt_log=emulator.log, failsafes_before_term=failsafes_before,
-            failsafes_after=failsafes_after, t_ready=t_ready, t_kill=t_kill, t_replug=t_replug,
+            failsafes_after=failsafes_after, motor_on_at_term=running is not None,
+            t_ready=t_ready, t_kill=t_kill, t_replug=t_replug,
             t_bad_hup=t_bad_hup, t_good_hup=t_good_hup, t_term=t_term, t_exit=t_exit,
             stderr=(tmp / "stderr.txt").read_text(encoding="utf-8"),
         )  # fmt: skip
@@ -196,7 +219,7 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Walk]:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        notify.sock.close()
+        notify.close()
         emulator.stop()
 
 
@@ -255,7 +278,8 @@ def test_frame_to_cue_latency_is_measured_from_capture(walk: Walk) -> None:
     # but for one left when it stopped
     assert summary["frames_warm_up"] == 1
     handled = (summary["frames_processed"] + summary["frames_warm_up"]
-               + summary["frames_dropped"] + summary["bad_frames"])  # fmt: skip
+               + summary["frames_dropped"] + summary["bad_frames"]
+               + summary["frames_discarded"])  # fmt: skip
     assert handled <= summary["frames_read"] <= handled + 1
     assert summary["hazards_met"].get("obstacle", 0) >= 1
     assert set(summary["stage_ms"]) >= {"disparity", "clustering", "hazards", "total"}
@@ -312,6 +336,7 @@ def test_sighup_with_a_valid_config_takes_effect_without_stalling(walk: Walk) ->
 
 def test_sigterm_stops_the_motors_and_exits_within_a_second(walk: Walk) -> None:
     assert walk.returncode == 0
+    assert walk.motor_on_at_term, "no motor was running to be stopped"
     assert walk.t_exit - walk.t_term < 1.0
     assert walk.belt_log, "the emulator logged nothing"
     last = walk.belt_log[-1]

@@ -86,6 +86,7 @@ class RunStats:
 
     frames_processed: int = 0
     warm_up_frames: int = 0
+    frames_discarded: int = 0  # captured before a loss was announced
     bad_frames: int = 0
     hazard_reports: int = 0
     tracks: dict[str, set[int]] = field(default_factory=dict)
@@ -216,6 +217,8 @@ class Daemon:
     log_out : where the JSON log lines go (stdout under systemd)
     environ : the process environment (``NOTIFY_SOCKET``, ``WATCHDOG_USEC``)
     progress : a stream for a human progress line now and then (None: quiet)
+    camera_opener : opens the camera from the config (default: the registry's
+        ``camera.backend``, with the run's --scenario and --duration for ``sim``)
     """
 
     def __init__(
@@ -226,12 +229,14 @@ class Daemon:
         log_out: JsonLines,
         environ: MutableMapping[str, str] | None = None,
         progress: IO[str] | None = None,
+        camera_opener: Callable[[Config], StereoCamera] | None = None,
     ) -> None:
         self.config = config
         self.options = options
         self.log = Log(log_out)
         self.notifier = Notifier(environ)
         self.progress = progress
+        self._camera_opener = camera_opener
         self.stats = RunStats()
         self._stop_requested = False
         self._closing = threading.Event()  # set when shutting down: wakes the workers
@@ -261,6 +266,7 @@ class Daemon:
         self._camera_ended = False
         self._last_frame_s: float | None = None
         self._stream_started_s = -math.inf
+        self._offline_since_s = -math.inf
         self._last_watchdog_s = -math.inf
         self._last_status_s = -math.inf
         self._reload_thread: threading.Thread | None = None
@@ -403,10 +409,14 @@ class Daemon:
 
     def _open_camera_and_imu(self) -> tuple[StereoCamera, Imu | None]:
         cfg = self.config
-        options: dict[str, Any] = {}
-        if cfg.camera.backend == "sim":
-            options = {"scenario": self.options.scenario, "duration_s": self.options.duration_s}
-        camera = open_camera(cfg, **options)
+        if self._camera_opener is not None:
+            camera = self._camera_opener(cfg)
+        else:
+            options: dict[str, Any] = {}
+            if cfg.camera.backend == "sim":
+                options = {"scenario": self.options.scenario,
+                           "duration_s": self.options.duration_s}  # fmt: skip
+            camera = open_camera(cfg, **options)
         try:
             imu = open_imu(cfg, camera=camera)
         except (DeviceError, ConfigError):
@@ -517,6 +527,11 @@ class Daemon:
             self._pipeline = Pipeline(calibration, self.config)
         if self._pipeline is None:
             return
+        if self._vision is not _Health.OK and frame.t_s <= self._offline_since_s:
+            # captured before the walker was told vision is off: its warnings would follow
+            # that announcement and contradict it
+            self.stats.frames_discarded += 1
+            return
         try:
             check_frame(frame, self._pipeline.depth_stage.calibration)
             result = self._pipeline.process(frame)
@@ -526,8 +541,12 @@ class Daemon:
             return
         done_s = time.monotonic()
         self._last_frame_s = done_s
-        if self._vision is not _Health.OK:
-            self._set_vision_online(done_s)
+        if (
+            self._vision is not _Health.OK
+            and self._grabber is not None
+            and (self._grabber.state is CameraState.STREAMING)
+        ):
+            self._set_vision_online(done_s)  # frames resumed after a stall
         stats = self.stats
         stats.frames_processed += 1
         stats.hazard_latency_ms.append((done_s - frame.t_s) * 1e3)
@@ -635,6 +654,7 @@ class Daemon:
         if self._vision_announced:
             return
         self._vision_announced = True
+        self._offline_since_s = now
         self.log.error("vision_offline", reason=reason, note="walker told; retrying the camera")
         if self._player is not None and self._audio is _Health.OK:
             with contextlib.suppress(DeviceError):
@@ -936,6 +956,7 @@ class Daemon:
             "frames_read": g.frames_read if g else 0,
             "frames_processed": s.frames_processed,
             "frames_warm_up": s.warm_up_frames,
+            "frames_discarded": s.frames_discarded,
             "frames_dropped": g.frames_dropped if g else 0,
             "frames_skipped_by_source": g.frames_skipped if g else 0,
             "bad_frames": s.bad_frames + (g.bad_frames if g else 0),

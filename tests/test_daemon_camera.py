@@ -1,0 +1,105 @@
+"""The daemon in process when the eyepiece's cable comes loose mid-walk and is plugged back.
+
+The camera is the simulated eyepiece behind a wrapper that raises DeviceError after some
+frames, as a USB camera does when unplugged; the daemon is given it through its constructor
+(``camera_opener``). Sound goes to the ``wav`` sink and the belt is the emulator.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from wearaid.capture.base import StereoCamera, StereoFrame
+from wearaid.capture.registry import open_camera
+from wearaid.config import Config, load_config
+from wearaid.daemon.logs import JsonLines
+from wearaid.daemon.runner import Daemon, RunOptions
+from wearaid.depth.calibration import StereoCalibration
+from wearaid.errors import DeviceError
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+class LooseEyepiece(StereoCamera):
+    """The simulated eyepiece, unplugged after ``lose_after`` frames (None: never)."""
+
+    def __init__(self, inner: StereoCamera, lose_after: int | None) -> None:
+        self.inner = inner
+        self.lose_after = lose_after
+        self.frames = 0
+
+    @property
+    def calibration(self) -> StereoCalibration:
+        return self.inner.calibration
+
+    def read(self) -> StereoFrame:
+        if self.lose_after is not None and self.frames >= self.lose_after:
+            raise DeviceError("eyepiece: the USB device went away")
+        frame = self.inner.read()
+        self.frames += 1
+        return frame
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def _jsonl(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
+
+
+def test_camera_lost_mid_walk_is_announced_retried_and_restored(tmp_path: Path) -> None:
+    config_path = tmp_path / "wearaid.yaml"
+    config_path.write_text(
+        f"extends: {REPO / 'config' / 'sim.yaml'}\n"
+        "imu: {backend: none}\n"
+        "daemon: {camera_retry_initial_s: 0.1, camera_retry_max_s: 0.2, "
+        "annotate_every_frames: 0}\n",
+        encoding="utf-8",
+    )
+    config = load_config(config_path)
+    opened: list[float] = []
+
+    def opener(cfg: Config) -> StereoCamera:
+        opened.append(time.monotonic())
+        if len(opened) == 1:
+            walk = open_camera(cfg, scenario="box_obstacle", duration_s=4.0)
+            return LooseEyepiece(walk, lose_after=12)
+        if len(opened) in (2, 3):
+            raise DeviceError("eyepiece: no such device")
+        # plugged back: a short walk, whose end ends the run
+        return LooseEyepiece(open_camera(cfg, scenario="box_obstacle", duration_s=1.5), None)
+
+    out = tmp_path / "out"
+    log = io.StringIO()
+    daemon = Daemon(config, RunOptions(config_path=config_path, out_dir=out),
+                    log_out=JsonLines(log), environ={}, camera_opener=opener)  # fmt: skip
+    assert daemon.run() == 0
+
+    records = [json.loads(line) for line in log.getvalue().splitlines()]
+    lost = [r for r in records if r["event"] == "camera_lost"]
+    assert [r["attempt"] for r in lost] == [0, 1, 2]
+    assert "went away" in lost[0]["error"] and "no such device" in lost[1]["error"]
+    assert len(opened) == 4
+    assert opened[3] - opened[2] >= 0.18  # backoff doubled from 0.1 s to 0.2 s
+    names = [r["event"] for r in records]
+    assert names.count("camera_streaming") == 2
+    assert names.count("vision_offline") == 1 and names.count("vision_restored") == 1
+    t_offline = next(r["t_s"] for r in records if r["event"] == "vision_offline")
+    t_restored = next(r["t_s"] for r in records if r["event"] == "vision_restored")
+
+    events = _jsonl(out / "events.jsonl")
+    status = [e["status"] for e in events if e["event"] == "status"]
+    assert status == ["system_ready", "vision_offline", "vision_restored"]
+    heard = [r["key"] for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
+    assert "vision_offline" in heard and "vision_restored" in heard
+    # the belt's vision-offline pattern: every motor, while the eyepiece was away
+    belt = _jsonl(out / "belt.jsonl")
+    assert any(all(m == 128 for m in e["motors"]) for e in belt
+               if t_offline - 0.05 <= e["t"] <= t_restored)  # fmt: skip
+    # frames flowed again: the first eyepiece gave 12 frames (one of them the warm-up)
+    assert daemon.stats.frames_processed > 12
+    assert daemon.final_summary is not None and daemon.final_summary["degraded_at_end"] == []
