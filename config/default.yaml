@@ -439,6 +439,11 @@ daemon:
   camera_retry_max_s: 8.0
   audio_retry_initial_s: 0.5
   audio_retry_max_s: 8.0
+  audio_offline_intensity: 0.4    # belt pattern for "no sound": every motor, short pulses
+  audio_offline_on_s: 0.12
+  audio_offline_off_s: 0.12
+  audio_offline_pulses: 3
+  audio_offline_repeat_s: 30.0
   belt_retry_initial_s: 0.5
   belt_retry_max_s: 8.0
   emulator_replug_s: 0.5         # simulated belt only: restart a dead emulator (0: never)

@@ -83,8 +83,9 @@ def test_lost_audio_leaves_the_belt_in_charge_until_the_sink_is_back(tmp_path: P
         deadline = time.monotonic() + 8.0
         while time.monotonic() < deadline:
             pump(0.2)
-            if any(any(e["motors"]) for e in _jsonl(out / "belt.jsonl")):
-                break
+            belt = _jsonl(out / "belt.jsonl")
+            if any(any(e["motors"]) and e["motors"] != [102] * 8 for e in belt):
+                break  # a hazard warning, not the "no sound" pattern
         t_plug = time.monotonic()
         alsa.write_text(_file_plugin(capture), encoding="utf-8")  # the sound card is back
         deadline = time.monotonic() + 8.0
@@ -109,11 +110,15 @@ def test_lost_audio_leaves_the_belt_in_charge_until_the_sink_is_back(tmp_path: P
     assert offline and "simpleaudio" in offline[0]["error"]
     reopened = [r for r in log if r["event"] == "audio_open"]
     assert len(reopened) == 1 and reopened[0]["t_s"] > t_plug
-    # the belt warned while there was no sound
-    belt = _jsonl(out / "belt.jsonl")
-    assert any(any(e["motors"]) for e in belt if e["t"] < reopened[0]["t_s"])
+    # the belt told the walker the sound was gone (every motor at daemon.audio_offline_
+    # intensity 0.4 = 102/255), then warned of the crate while there was no sound
+    belt = [e for e in _jsonl(out / "belt.jsonl") if e["t"] < reopened[0]["t_s"]]
+    told = [i for i, e in enumerate(belt) if e["motors"] == [102] * 8]
+    assert told, "no audio-offline pattern on the belt"
+    assert any(any(e["motors"]) and e["motors"] != [102] * 8 for e in belt[told[0] :])
     events = _jsonl(out / "events.jsonl")
     status = [e["status"] for e in events if e["event"] == "status"]
+    assert status[0] == "audio_offline"
     assert "audio_restored" in status and "system_ready" not in status
     cues = [e for e in events if e["event"] == "cue" and e["kind"] == "start"]
     assert cues and all(c["cue_t_s"] > t_plug for c in cues)  # nothing "played" before

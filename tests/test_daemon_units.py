@@ -228,7 +228,7 @@ def test_changed_keys_are_dotted_paths() -> None:
 def test_human_summary_shows_latency_and_drops() -> None:
     text = format_summary({
         "scenario": "box_obstacle", "hazards_met": {"obstacle": 1}, "cues_given": {"obstacle": 4},
-        "status_cues": {"system_ready": 1}, "belt_commands": 10,
+        "announcements": {"system_ready": 1}, "belt_commands": 10,
         "frame_to_cue_ms": {"p50": 104.6, "p99": 107.2, "max": 107.3, "n": 3},
         "frame_to_hazards_ms": {"p50": None, "p99": None, "max": None, "n": 0},
         "frames_processed": 41, "frames_dropped": 9, "frames_skipped_by_source": 11,

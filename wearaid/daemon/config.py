@@ -48,6 +48,26 @@ class DaemonConfig:
     audio_retry_max_s: float = param(
         8.0, help="longest wait between audio reopening attempts", unit="s", min=0.01, max=120.0
     )
+    audio_offline_intensity: float = param(
+        0.4,
+        help="belt pattern telling the walker the sound is gone: drive of every motor",
+        min=0.05,
+        max=1.0,
+    )
+    audio_offline_on_s: float = param(
+        0.12, help="... length of each of its pulses", unit="s", min=0.02, max=2.0
+    )
+    audio_offline_off_s: float = param(
+        0.12, help="... gap between its pulses", unit="s", min=0.02, max=2.0
+    )
+    audio_offline_pulses: int = param(3, help="... pulses in one announcement", min=1, max=10)
+    audio_offline_repeat_s: float = param(
+        30.0,
+        help="... played again this often while the sound stays away",
+        unit="s",
+        min=1.0,
+        max=3600.0,
+    )
     belt_retry_initial_s: float = param(
         0.5,
         help="first wait before opening again a belt that was missing at start (then doubling; "

@@ -249,6 +249,8 @@ class Daemon:
         self._audio = _Health.OFFLINE
         self._audio_attempts = 0
         self._audio_retry_at = math.inf
+        self._audio_signal_due_s = math.inf  # when the belt next says "no sound"
+        self._belt_quiet_until_s = -math.inf  # a status pattern is playing on the belt
         self._belt: HapticBelt | None = None
         self._belt_state = BeltPolicyState()
         self._belt_link_state: LinkState | None = None
@@ -441,6 +443,7 @@ class Daemon:
             if first:
                 # The bank is built now so the player is ready the moment a device answers.
                 self._player = self._new_player(NullSink(cfg.audio.sample_rate_hz))
+                self._audio_went_offline(time.monotonic())
             self._audio = _Health.OFFLINE
             return False
         if self._player is None:
@@ -460,6 +463,7 @@ class Daemon:
         self._audio = _Health.OK
         self._audio_attempts = 0
         self._audio_retry_at = math.inf
+        self._audio_signal_due_s = math.inf
         self.log.info("audio_open", backend=cfg.audio.backend, sample_rate_hz=sink.sample_rate_hz)
         return True
 
@@ -592,6 +596,8 @@ class Daemon:
 
     def _drive_belt(self, hazards: list[Hazard], now: float, *, frame: StereoFrame | None) -> None:
         belt = self._belt
+        if now < self._belt_quiet_until_s:
+            return  # a status pattern is playing; what is due is sent right after it
         plan = plan_belt(hazards, now, self._belt_state, self.config.belt,
                          vision_offline=self._vision is not _Health.OK)  # fmt: skip
         if not plan.commands:
@@ -620,6 +626,8 @@ class Daemon:
             self._set_vision_offline(now, f"no frame for {now - last:.1f} s")
         if self._vision is not _Health.OK:
             self._drive_belt([], now, frame=None)  # the vision-offline pattern, rate-limited
+        if self._audio is not _Health.OK:
+            self._signal_audio_offline(now)
         audio_due = self._audio is not _Health.OK and now >= self._audio_retry_at
         if audio_due and self._open_audio(first=False):
             self._announce("audio_restored", now)
@@ -679,9 +687,36 @@ class Daemon:
                 self._pipeline.reset()  # a new stream: the old ground and tracks are stale
             self.notifier.status(self._status_line(now))
 
+    def _audio_went_offline(self, now: float) -> None:
+        self._audio_signal_due_s = now  # tell the walker through the belt, now
+        self._announce("audio_offline", now)
+
+    def _signal_audio_offline(self, now: float) -> None:
+        """Play the "no sound" belt pattern when due (every motor, short pulses)."""
+        belt = self._belt
+        if now < self._audio_signal_due_s or belt is None or belt.state is LinkState.LOST:
+            return
+        cfg = self.config.daemon
+        commands = [
+            PulseCommand(m, cfg.audio_offline_intensity, cfg.audio_offline_on_s,
+                         cfg.audio_offline_off_s, cfg.audio_offline_pulses)
+            for m in range(belt.motor_count)
+        ]  # fmt: skip
+        try:
+            belt.drive(commands)
+        except DeviceError as exc:
+            self.log.warning("belt_command_failed", error=str(exc))
+            return
+        self._audio_signal_due_s = now + cfg.audio_offline_repeat_s
+        self._belt_quiet_until_s = now + commands[0].duration_s
+        self.stats.belt_commands += len(commands)
+        self._event("belt", status="audio_offline", sent_t_s=now,
+                    commands=[_command_record(c) for c in commands])  # fmt: skip
+
     def _audio_lost(self, now: float, exc: DeviceError) -> None:
         self.log.error("audio_offline", error=str(exc), note="the belt carries every warning")
-        self._audio = _Health.OFFLINE
+        self._audio = _Health.OFFLINE  # first: the announcement below must not use the sink
+        self._audio_went_offline(now)
         self._audio_attempts = 1
         self._audio_retry_at = now + self.config.daemon.audio_retry_initial_s
         self.notifier.status(f"degraded: audio offline ({exc})")
@@ -963,7 +998,7 @@ class Daemon:
             "hazard_reports": s.hazard_reports,
             "hazards_met": {k: len(v) for k, v in sorted(s.tracks.items())},
             "cues_given": dict(sorted(s.cues.items())),
-            "status_cues": dict(sorted(s.status_cues.items())),
+            "announcements": dict(sorted(s.status_cues.items())),
             "belt_commands": s.belt_commands,
             "belt_errors": s.belt_errors,
             "frame_to_cue_ms": pct(s.latency_ms),
@@ -992,7 +1027,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("scenario", str(summary.get("scenario") or "-")),
         ("hazards met (tracks)", counts(summary["hazards_met"])),
         ("cues given", counts(summary["cues_given"])),
-        ("status cues", counts(summary["status_cues"])),
+        ("announcements", counts(summary["announcements"])),
         ("belt commands", str(summary["belt_commands"])),
         ("frame-to-cue latency", ms(summary["frame_to_cue_ms"])),
         ("frame-to-hazards", ms(summary["frame_to_hazards_ms"])),
