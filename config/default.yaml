@@ -88,6 +88,8 @@ hazards:
     corridor_half_width_m: 0.6
     max_range_m: 6.0
     step_min_m: 0.04
+    small_step_m: 0.08
+    min_riser_points: 30
     step_max_m: 0.4
     riser_max_m: 0.25
     riser_tolerance_m: 0.04

@@ -36,6 +36,11 @@ class RuleConfig:
                                min=1.0, max=20.0)
     step_min_m: float = param(0.04, help="smallest change of walkable height that is a step",
                               unit="m", min=0.01, max=0.2)
+    small_step_m: float = param(0.08, help="a rise or fall under this must show a riser (up) or "
+                                "the strip it hides (down) to be a step", unit="m", min=0.0,
+                                max=0.4)
+    min_riser_points: int = param(30, help="upright points that make a small step's riser",
+                                  min=1, max=100000)
     step_max_m: float = param(0.40, help="largest step; a bigger fall is a drop-off, a bigger "
                               "rise an obstacle", unit="m", min=0.1, max=1.0)
     riser_max_m: float = param(0.25, help="largest riser within a flight of stairs", unit="m",

@@ -229,6 +229,10 @@ def detect_hazards(
         if not chain:
             continue
         first = chain[0]
+        if abs(first.edge_rise_m) < cfg.small_step_m and not _small_step_evidence(
+            first, upward, x, y, z, label, corridor, g_far, ground_y, cam_h, cfg
+        ):
+            continue  # a few centimetres with no riser or occlusion behind it: a kink, noise
         if upward:
             m = np.isin(c_seg, [first.seg])
             ex, ez, width = _nearest_on_edge(x[m], z[m], far=False, cfg=cfg)
@@ -288,6 +292,23 @@ def _obstacles_only(
     rise = y + ground.camera_height_m
     return _obstacles(x, rise, z, seg, label, corridor, walkable, [], cfg), GroundState(
         ground.camera_height_m, False)
+
+
+def _small_step_evidence(
+    level: _Level, upward: bool, x: NDArray[np.float64], y: NDArray[np.float64],
+    z: NDArray[np.float64], label: NDArray[np.uint8], corridor: NDArray[np.bool_],
+    g_far: float, ground_y: float, cam_h: float, cfg: RuleConfig,
+) -> bool:
+    """A small rise needs a riser facing the walker; a small fall, the strip it hides.
+
+    A ramp's foot or top changes slope without either: its level continues the ground.
+    """
+    if upward:
+        riser = (corridor & (label == VERTICAL) & (np.abs(z - level.z_near) < 0.1)
+                 & (y - ground_y > 0.01) & (y - ground_y < level.edge_rise_m + 0.03))
+        return int(riser.sum()) >= cfg.min_riser_points
+    hidden = abs(level.edge_rise_m) * level.z_near / max(cam_h, 0.5)
+    return level.z_near - g_far >= 0.5 * hidden
 
 
 def _void_drop_off(
