@@ -82,7 +82,7 @@ class DepthStage:
                 calibration.D2,
                 (width, height),
                 calibration.R,
-                calibration.T,
+                calibration.T.reshape(3, 1),
                 flags=cv2.CALIB_ZERO_DISPARITY,
                 alpha=0,
             )

@@ -1,0 +1,126 @@
+"""The depth stage against the renderer's truth, its input checks, and the real pairs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wearaid.cli import main
+from wearaid.config import CONFIG_DIR, load_config
+from wearaid.depth.calibration import StereoCalibration
+from wearaid.depth.stereo import DepthStage
+from wearaid.errors import DataError
+from wearaid.evaluate.depth import evaluate_depth, real_pairs
+
+CONFIG = load_config(CONFIG_DIR / "sim.yaml")
+
+
+def test_depth_matches_the_rendered_truth_on_flat_and_curb() -> None:
+    report = evaluate_depth(CONFIG, ["flat_sidewalk", "curb_down"], real_data=False)
+    assert [s["name"] for s in report["scenarios"]] == ["flat_sidewalk", "curb_down"]
+    for scenario in report["scenarios"]:
+        assert scenario["median_abs_error_m"]["1-2"] < 0.05
+        assert scenario["valid_fraction"] > 0.6
+        assert scenario["bad_pixel_rate"] < 0.15
+        # Error grows with distance, as stereo's does.
+        assert scenario["median_abs_error_m"]["3-5"] > scenario["median_abs_error_m"]["1-2"]
+
+
+def test_cloud_is_in_the_camera_frame_and_range_limited() -> None:
+    from wearaid.sim.render import renderer_for, rig_calibration
+    from wearaid.sim.scenario import load_scenario
+
+    rendered = renderer_for(load_scenario("flat_sidewalk"), CONFIG.sim).render(1.0, 0)
+    stage = DepthStage(rig_calibration(CONFIG.sim), CONFIG.depth)
+    result = stage.process(rendered.left, rendered.right)
+    z = result.points[..., 2]
+    assert np.nanmax(z) <= CONFIG.depth.max_range_m
+    assert np.nanmax(z) > 5.0  # the far field is kept (the planes benchmark needs it)
+    both = np.isfinite(z) & np.isfinite(rendered.depth) & (rendered.depth < 2.0)
+    assert np.median(np.abs(z[both] - rendered.depth[both])) < 0.03
+    # Ground below the optical axis: y (down) grows with the image row.
+    y = result.points[..., 1]
+    assert np.nanmedian(y[-40:-20]) > np.nanmedian(y[100:120])
+    assert set(result.timings_ms) == {"rectify", "disparity", "cloud"}
+
+
+def test_bad_images_name_the_input() -> None:
+    stage = DepthStage(StereoCalibration.ideal(64, 48, 60.0, 0.12), CONFIG.depth)
+    grey = np.zeros((48, 64), np.uint8)
+    with pytest.raises(DataError, match="right: expected 64x48 as calibrated, got 32x48"):
+        stage.process(grey, np.zeros((48, 32), np.uint8))
+    with pytest.raises(DataError, match=r"left: expected an \(H, W\) uint8 grey image"):
+        stage.process(np.zeros((48, 64), np.float32), grey)  # type: ignore[arg-type]
+
+
+def test_unrectified_calibration_is_rectified_once() -> None:
+    calib = StereoCalibration.ideal(160, 120, 60.0, 0.1)
+    tilted = StereoCalibration(
+        calib.image_size,
+        calib.K1,
+        np.array([-0.2, 0.05, 0.0, 0.0, 0.0]),
+        calib.K2,
+        np.array([-0.2, 0.05, 0.0, 0.0, 0.0]),
+        np.eye(3),
+        calib.T,
+        rectified=False,
+    )
+    stage = DepthStage(tilted, CONFIG.depth)
+    assert stage.baseline_m == pytest.approx(0.1, rel=1e-6)
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (120, 160), dtype=np.uint8)
+    rl, _ = stage.rectify(left, left)
+    assert rl.shape == left.shape and rl.dtype == np.uint8
+    assert not np.array_equal(rl, left)  # the distortion was undone
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("T", [-5.0, 0.0, 0.0], "expected a baseline of 0.01..1.0 m"),
+        ("K1", [[1, 0], [0, 1]], "K1: expected shape (3, 3)"),
+        ("image_size", [640], "image_size: expected [width, height]"),
+        ("D1", [0.1, 0.2, 0.3], "D1: expected a list of 4 or 5 or 8 or 12 or 14 numbers"),
+        ("colour", 1, "colour: unknown key"),
+    ],
+)
+def test_calibration_file_errors_name_the_key(
+    tmp_path: Path, key: str, value: object, message: str
+) -> None:
+    data = StereoCalibration.ideal(320, 240, 66.0, 0.12).to_mapping()
+    data[key] = value
+    path = tmp_path / "calib.yaml"
+    import yaml
+
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    with pytest.raises(
+        DataError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")
+    ):
+        StereoCalibration.load(path)
+
+
+def test_calibration_round_trips(tmp_path: Path) -> None:
+    calib = StereoCalibration.ideal(320, 240, 66.0, 0.12)
+    calib.save(tmp_path / "c.yaml")
+    back = StereoCalibration.load(tmp_path / "c.yaml")
+    assert back.image_size == (320, 240)
+    np.testing.assert_allclose(back.K1, calib.K1)
+    assert back.baseline_m == pytest.approx(0.12)
+
+
+def test_eval_depth_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "depth", "curb_up", "--no-real", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report) >= {"scenarios", "overall"}
+    assert set(report["overall"]["median_abs_error_m"]) == {"0-1", "1-2", "2-3", "3-5"}
+
+
+def test_real_pairs_score(shared_data: Path) -> None:
+    entries = {e["name"].split(" ")[0]: e for e in real_pairs(CONFIG, shared_data)}
+    assert set(entries) == {"kitti2012_000070", "middlebury2014_motorcycle"}
+    for entry in entries.values():
+        assert entry["valid_fraction"] > 0.5
+        assert entry["bad_pixel_rate"] < 0.25
