@@ -789,6 +789,7 @@ class Daemon:
 
         def replug() -> None:
             try:
+                emulator.kill()  # reap the dead process, close its files, drop its stale link
                 emulator.start()
             except Exception as exc:  # EmulatorError or OSError; retried later
                 self._belt_queue.put(DeviceError(f"belt emulator restart failed: {exc}"))
