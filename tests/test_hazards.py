@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -165,3 +166,42 @@ def test_kinect_stairs_up(shared_data: Path, tmp_path: Path) -> None:
     assert flight.steps == 4
     assert flight.riser_m == pytest.approx(np.mean([0.110, 0.110, 0.112, 0.104]), abs=0.02)
     assert flight.tread_m == pytest.approx(np.mean([0.280, 0.277, 0.270, 0.283]), abs=0.025)
+
+
+def test_a_recorded_walk_scores_as_the_live_run(tmp_path: Path) -> None:
+    from wearaid.capture.record import record_walk
+    from wearaid.capture.recording import RecordingWriter
+    from wearaid.evaluate.hazards import evaluate_walk
+    from wearaid.sim.camera import open_sim_camera, open_sim_imu
+
+    with open_sim_camera(CONFIG, scenario="step_down", realtime=False) as camera:
+        imu = open_sim_imu(CONFIG, camera=camera)
+        with RecordingWriter(
+            tmp_path / "walk",
+            calibration=camera.calibration,
+            source={"backend": "sim", "scenario": "step_down"},
+            fps=CONFIG.sim.rig.fps,
+        ) as writer:
+            record_walk(camera, writer, imu=imu)
+        imu.close()
+
+    def collector(store: list[tuple[int, list[tuple[str, float, float]]]]) -> Any:
+        def on_frame(result: Any, expected: Any) -> None:
+            store.append(
+                (
+                    result.index,
+                    [(h.type.value, h.distance_m, h.bearing_deg) for h in result.hazards],
+                )
+            )
+
+        return on_frame
+
+    live: list[tuple[int, list[tuple[str, float, float]]]] = []
+    replay: list[tuple[int, list[tuple[str, float, float]]]] = []
+    live_m, _ = evaluate_walk("step_down", CONFIG, on_frame=collector(live))
+    replay_m, _ = evaluate_walk(
+        "step_down", CONFIG, on_frame=collector(replay), recording=tmp_path / "walk"
+    )
+    assert len(live) == len(replay) == live_m["frames"]
+    assert live == replay
+    assert live_m["recall"] == replay_m["recall"] == 1.0

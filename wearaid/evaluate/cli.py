@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, TypeAlias
 
 from wearaid.config import CONFIG_DIR, Config, load_config
+from wearaid.errors import ConfigError
 
 Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
 
@@ -146,9 +147,12 @@ def _eval_hazards(args: argparse.Namespace) -> int:
               file=sys.stderr)
 
     report: dict[str, Any] = {}
+    if args.recording and len(names) != 1:
+        raise ConfigError(f"--recording: name the one scenario it recorded, got {names!r}")
     if names:
         report = evaluate_hazards(names, config, seed=args.seed, progress=progress,
-                                  overlay_dir=Path(args.overlay) if args.overlay else None)
+                                  overlay_dir=Path(args.overlay) if args.overlay else None,
+                                  recording=Path(args.recording) if args.recording else None)
     if frame_reports:
         report["frames"] = frame_reports
     if args.json:
@@ -220,6 +224,9 @@ def register(sub: Subparsers) -> None:
     hz.add_argument("inputs", nargs="*", help="scenario names or labelled frame .npz files "
                     "(default: every built-in scenario)")
     hz.add_argument("--overlay", metavar="DIR", help="write an annotated image sequence a walk")
+    hz.add_argument("--recording", metavar="DIR", help="score a recorded walk of the one "
+                    "scenario named (wearaid record --scenario NAME --out DIR) instead of "
+                    "rendering it")
     hz.add_argument("--seed", type=int, default=0)
     hz.add_argument("--config", help="config file (default config/sim.yaml)")
     hz.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -142,8 +142,16 @@ def scenario_measures(
 def evaluate_walk(
     name: str, config: Config, *, seed: int = 0,
     on_frame: Callable[[FrameResult, list[Any]], None] | None = None,
+    recording: Path | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Walk one scenario through the pipeline; its measures and the raw material to pool."""
+    """Walk one scenario through the pipeline; its measures and the raw material to pool.
+
+    With ``recording``, the frames (and their up vectors) come from that recorded walk of the
+    scenario (``wearaid record --scenario NAME``), played as fast as possible, instead of the
+    simulator: a replay scores exactly as the live run it recorded.
+    """
+    from wearaid.capture.imu import open_replay_imu
+    from wearaid.capture.replay import open_replay_camera
     from wearaid.sim.camera import open_sim_camera, open_sim_imu
     from wearaid.sim.scenario import load_scenario
     from wearaid.sim.walker import expected_hazards_at
@@ -156,8 +164,14 @@ def evaluate_walk(
     t_last = 0.0
     from wearaid.errors import EndOfStream
 
-    with open_sim_camera(config, scenario=name, realtime=False) as camera:
-        imu = open_sim_imu(config, camera=camera)
+    camera: Any
+    if recording is not None:
+        camera = open_replay_camera(config, path=recording, realtime=False)
+    else:
+        camera = open_sim_camera(config, scenario=name, realtime=False)
+    with camera:
+        imu = (open_replay_imu(config, camera=camera) if recording is not None
+               else open_sim_imu(config, camera=camera))
         pipeline = Pipeline(camera.calibration, config)
         while True:
             try:
@@ -223,7 +237,7 @@ def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def evaluate_hazards(
     names: Sequence[str], config: Config, *, seed: int = 0,
     progress: Callable[[dict[str, Any]], None] | None = None,
-    overlay_dir: Path | None = None,
+    overlay_dir: Path | None = None, recording: Path | None = None,
 ) -> dict[str, Any]:
     """The JSON of ``wearaid eval hazards`` over scenario walks."""
     scenarios = []
@@ -235,7 +249,8 @@ def evaluate_hazards(
 
             overlay = WalkOverlay(overlay_dir / name)
             on_frame = overlay.add
-        measures, raw = evaluate_walk(name, config, seed=seed, on_frame=on_frame)
+        measures, raw = evaluate_walk(name, config, seed=seed, on_frame=on_frame,
+                                      recording=recording)
         scenarios.append(measures)
         raws.append(raw)
         if progress is not None:
