@@ -95,6 +95,7 @@ class RunStats:
     belt_commands: int = 0
     belt_errors: int = 0
     latency_ms: list[float] = field(default_factory=list)
+    belt_drive_ms: list[float] = field(default_factory=list)
     hazard_latency_ms: list[float] = field(default_factory=list)
     timings_ms: dict[str, list[float]] = field(default_factory=dict)
     reloads_applied: int = 0
@@ -605,16 +606,21 @@ class Daemon:
             return
         if belt is None or belt.state is LinkState.LOST:
             return  # keep the old policy state: what was not sent is sent when it is back
+        t0 = time.monotonic()
         try:
             belt.drive(plan.commands)
         except DeviceError as exc:
             self.stats.belt_errors += 1
             self.log.warning("belt_command_failed", error=str(exc))
             return
+        # drive() waits for the belt's ACKs on this thread: its time delays the next frame
+        drive_ms = (time.monotonic() - t0) * 1e3
+        self.stats.belt_drive_ms.append(drive_ms)
         self._belt_state = plan.state
         self.stats.belt_commands += len(plan.commands)
         self._event("belt", frame=frame.index if frame is not None else None,
                     frame_t_s=frame.t_s if frame is not None else None, sent_t_s=now,
+                    drive_ms=round(drive_ms, 2),
                     vision_offline=self._vision is not _Health.OK,
                     commands=[_command_record(c) for c in plan.commands])  # fmt: skip
 
@@ -1002,6 +1008,7 @@ class Daemon:
             "announcements": dict(sorted(s.status_cues.items())),
             "belt_commands": s.belt_commands,
             "belt_errors": s.belt_errors,
+            "belt_drive_ms": pct(s.belt_drive_ms),
             "frame_to_cue_ms": pct(s.latency_ms),
             "frame_to_hazards_ms": pct(s.hazard_latency_ms),
             "stage_ms": {k: {"p50": _percentile(v, 50), "p90": _percentile(v, 90)}
