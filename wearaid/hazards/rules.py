@@ -146,7 +146,9 @@ def detect_hazards(
     cfg = config.rules
     gcfg = config.ground
     valid = np.isfinite(points).all(axis=2)
-    rel = points[valid].astype(np.float64) @ model.body_rotation.T  # y up, relative to camera
+    # y up, relative to the camera. einsum, not a BLAS matmul: on a busy 2-core machine
+    # OpenBLAS's threads made this (N, 3) x (3, 3) product take up to 88 ms.
+    rel = np.einsum("ij,nj->ni", model.body_rotation, points[valid].astype(np.float64))
     seg = model.plane_ids[valid]
     label = model.labels[valid]
     x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]

@@ -369,6 +369,37 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
     return np.ascontiguousarray(np.where(valid, cand, -1))
 
 
+def _near_ground_up(
+    fits: VoxelFits, normals: NDArray[np.float64], usable: NDArray[np.bool_],
+    up: NDArray[np.float64], cfg: ClusterConfig,
+) -> NDArray[np.float64]:
+    """A first correction of ``up`` from the near, nearly level voxels at the commonest height.
+
+    Their least-squares sums add up to one plane fit through all their points, at the cost of a
+    few voxels: the clustering then starts from a good level and rarely needs a second pass.
+    """
+    near = usable & (fits.centroids[:, 2] <= cfg.up_near_range_m) & (
+        _angle_to_up(normals, up) <= 2 * cfg.up_correction_max_deg
+    )
+    if near.sum() < 10:
+        return up
+    heights = fits.centroids[near] @ up
+    bins = np.round(heights / cfg.offset_bin_m).astype(np.int64)
+    values, counts = np.unique(bins, return_counts=True)
+    mode = values[np.argmax(counts)] * cfg.offset_bin_m
+    ground = np.flatnonzero(near)[np.abs(heights - mode) <= 2.5 * cfg.min_plane_separation_m]
+    if fits.counts[ground].sum() < cfg.up_min_plane_points:
+        return up
+    abc, ok = solve_sums(fits.sums[ground].sum(axis=0, keepdims=True))
+    if not ok[0]:
+        return up
+    normal, _ = plane_from_abc(abc)
+    fitted = normal[0] * np.sign(normal[0] @ up)
+    if fitted @ up < np.cos(np.radians(cfg.up_correction_max_deg)):
+        return up
+    return np.asarray(fitted, dtype=np.float64)
+
+
 def _refined_up(
     up: NDArray[np.float64], points: NDArray[np.float32], point_plane: NDArray[np.int32],
     plane_normals: NDArray[np.float64], plane_counts: NDArray[np.int64], cfg: ClusterConfig,
@@ -500,6 +531,7 @@ def detect_planes(
         source = "estimated"
     else:
         up_vec, source = prior_up, "imu"
+    up_vec = _near_ground_up(fits, normals, usable, up_vec, cfg)
 
     # Cluster and assign; when the level planes' global fits correct the up vector by more
     # than a fraction of a degree (a noisy IMU), cluster once more with the corrected one.
