@@ -145,13 +145,17 @@ def detect_hazards(
     """
     cfg = config.rules
     gcfg = config.ground
-    valid = np.isfinite(points).all(axis=2)
-    # y up, relative to the camera. einsum, not a BLAS matmul: on a busy 2-core machine
-    # OpenBLAS's threads made this (N, 3) x (3, 3) product take up to 88 ms.
-    rel = np.einsum("ij,nj->ni", model.body_rotation, points[valid].astype(np.float64))
+    # The depth stage leaves x, y and z all NaN where a point is unknown.
+    valid = np.isfinite(points[..., 2])
+    # Body axes relative to the camera (y up), channel by channel over the image: no gather of
+    # an (N, 3) copy, no BLAS call (whose threads took up to 88 ms on a busy 2-core machine).
+    px, py, pz = points[..., 0][valid], points[..., 1][valid], points[..., 2][valid]
+    R = model.body_rotation
+    x = (R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz).astype(np.float64)
+    y = (R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz).astype(np.float64)
+    z = (R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz).astype(np.float64)
     seg = model.plane_ids[valid]
     label = model.labels[valid]
-    x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
     corridor = (np.abs(x) <= cfg.corridor_half_width_m) & (z > 0) & (z <= cfg.max_range_m)
     planes = model.planes
     # Levels: horizontal segments; the ground must be walkable (a ramp at most), a step's tread
@@ -183,8 +187,11 @@ def detect_hazards(
     g_near = g_mask & (z <= z_nearest + gcfg.near_band_m + 0.5)
     ground_y = float(np.median(y[g_near])) if g_near.any() else float(np.median(y[g_mask]))
     # The ground's height along the corridor (a ramp rises): y = slope z + offset.
-    if np.ptp(z[g_mask]) > 0.3:
-        g_slope, g_offset = np.polyfit(z[g_mask], y[g_mask], 1)
+    gz, gy = z[g_mask], y[g_mask]
+    if np.ptp(gz) > 0.3:
+        dz = gz - gz.mean()
+        g_slope = float(np.dot(dz, gy - gy.mean()) / np.dot(dz, dz))
+        g_offset = float(gy.mean() - g_slope * gz.mean())
     else:
         g_slope, g_offset = 0.0, ground_y
     measured = -ground_y
