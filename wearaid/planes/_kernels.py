@@ -29,6 +29,21 @@ def _jit(fn: _F) -> _F:
 
 
 @_jit
+def add_to_sums(s: NDArray[np.float64], x: float, y: float, w: float) -> None:
+    """Add one point (x/z, y/z, 1/z) to a least-squares sums vector."""
+    s[0] += 1.0
+    s[1] += x
+    s[2] += y
+    s[3] += w
+    s[4] += x * x
+    s[5] += x * y
+    s[6] += y * y
+    s[7] += x * w
+    s[8] += y * w
+    s[9] += w * w
+
+
+@_jit
 def solve_sums(s: NDArray[np.float64]) -> tuple[float, float, float, bool]:
     """Least-squares (a, b, c) from one sums vector; ok False when ill-posed."""
     n, sx, sy, _sw, sxx, sxy, syy, sxw, syw = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]
@@ -164,16 +179,7 @@ def fit_cells(
                         q = idx[j]
                         if abs(ba * fx[q] + bb * fy[q] + bc - fw[q]) <= tol_w:
                             x, y, w = fx[q], fy[q], fw[q]
-                            s[0] += 1.0
-                            s[1] += x
-                            s[2] += y
-                            s[3] += w
-                            s[4] += x * x
-                            s[5] += x * y
-                            s[6] += y * y
-                            s[7] += x * w
-                            s[8] += y * w
-                            s[9] += w * w
+                            add_to_sums(s, x, y, w)
                     la, lb, lc, ok = solve_sums(s)
                     if not ok:
                         break
@@ -307,16 +313,7 @@ def assign_points(
             if best >= 0:
                 out[r, c] = best
                 s = sums[best]
-                s[0] += 1.0
-                s[1] += x
-                s[2] += y
-                s[3] += w
-                s[4] += x * x
-                s[5] += x * y
-                s[6] += y * y
-                s[7] += x * w
-                s[8] += y * w
-                s[9] += w * w
+                add_to_sums(s, x, y, w)
     return out, sums
 
 
@@ -400,16 +397,7 @@ def segment_stats(
             px, py, pz = pts[r, c, 0], pts[r, c, 1], pts[r, c, 2]
             x, y, w = px / pz, py / pz, 1.0 / pz
             s = sums[sid]
-            s[0] += 1.0
-            s[1] += x
-            s[2] += y
-            s[3] += w
-            s[4] += x * x
-            s[5] += x * y
-            s[6] += y * y
-            s[7] += x * w
-            s[8] += y * w
-            s[9] += w * w
+            add_to_sums(s, x, y, w)
             mean[sid, 0] += px
             mean[sid, 1] += py
             mean[sid, 2] += pz
