@@ -138,7 +138,9 @@ def update_tracks(
             continue
         if not tr.confirmed and frame - tr.hit_frames[0] >= config.confirm_window:
             continue  # never confirmed in time: noise
-        alive.append(replace(tr, confidence=tr.confidence * 0.9) if unseen > 0 else tr)
+        # A coasting track keeps its confidence: a crate right in front of the walker has left
+        # the camera's view, not the street; hold_s decides when it is forgotten.
+        alive.append(tr)
     hazards = [_report(tr) for tr in alive if tr.confirmed]
     hazards.sort(key=lambda h: h.distance_m)
     return TrackerState(tuple(alive), frame, next_id, t_s), hazards
