@@ -55,6 +55,10 @@ def test_unpaced_walk_delivers_every_frame_then_ends() -> None:
 
 def test_paced_walk_keeps_the_rigs_rate() -> None:
     config = _config(realtime=True)
+    # Build the scenario's textures first (0.4 s once per seed): pacing is anchored at the
+    # first frame, and a slow first render would leave the next frames overdue.
+    with open_sim_camera(_config(realtime=False), scenario="flat_sidewalk", duration_s=0.1) as warm:
+        warm.read()
     with open_sim_camera(config, scenario="flat_sidewalk", duration_s=0.3) as camera:
         start = time.monotonic()
         frames = [camera.read() for _ in range(4)]
