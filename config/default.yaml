@@ -85,6 +85,7 @@ hazards:
     min_points: 150
     smoothing: 0.3
   rules:
+    reference_width_px: 320
     corridor_half_width_m: 0.6
     max_range_m: 6.0
     step_min_m: 0.04

@@ -175,12 +175,6 @@ def test_kinect_stairs_up_count_and_riser(shared_data: Path, tmp_path: Path) -> 
     assert flight.riser_m == pytest.approx(KINECT_RISER_M, abs=0.02)
 
 
-@pytest.mark.xfail(
-    reason="tread depth measured 3 cm deeper than the reference (issue 4 open): "
-    "the tread is the spacing of the levels' nearest points, which the "
-    "oblique, close view of this frame stretches",
-    strict=True,
-)
 def test_kinect_stairs_up_tread(shared_data: Path, tmp_path: Path) -> None:
     flight = _kinect_flight(shared_data, tmp_path)
     assert flight.tread_m == pytest.approx(KINECT_TREAD_M, abs=0.02)

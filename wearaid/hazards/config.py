@@ -30,6 +30,9 @@ class GroundConfig:
 class RuleConfig:
     """Geometric rules from the planar model to hazards of one frame."""
 
+    reference_width_px: int = param(320, help="the rules look at the cloud strided down to "
+                                    "about this width (point counts below are at this width)",
+                                    unit="px", min=64, max=4096)
     corridor_half_width_m: float = param(0.6, help="half width of the walking corridor",
                                          unit="m", min=0.1, max=3.0)
     max_range_m: float = param(6.0, help="hazards farther than this are not reported", unit="m",

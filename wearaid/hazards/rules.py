@@ -145,6 +145,14 @@ def detect_hazards(
     """
     cfg = config.rules
     gcfg = config.ground
+    full_shape = points.shape
+    # The rules are metric: a cloud strided down to about the reference width serves them, and
+    # their point counts then mean the same at any resolution.
+    stride = max(1, round(points.shape[1] / cfg.reference_width_px))
+    plane_ids, labels = model.plane_ids, model.labels
+    if stride > 1:
+        points = points[::stride, ::stride]
+        plane_ids, labels = plane_ids[::stride, ::stride], labels[::stride, ::stride]
     # The depth stage leaves x, y and z all NaN where a point is unknown.
     valid = np.isfinite(points[..., 2])
     # Body axes relative to the camera (y up), channel by channel over the image: no gather of
@@ -154,8 +162,8 @@ def detect_hazards(
     x = (R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz).astype(np.float64)
     y = (R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz).astype(np.float64)
     z = (R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz).astype(np.float64)
-    seg = model.plane_ids[valid]
-    label = model.labels[valid]
+    seg = plane_ids[valid]
+    label = labels[valid]
     corridor = (np.abs(x) <= cfg.corridor_half_width_m) & (z > 0) & (z <= cfg.max_range_m)
     planes = model.planes
     # Levels: horizontal segments; the ground must be walkable (a ramp at most), a step's tread
@@ -281,7 +289,7 @@ def detect_hazards(
     # ---- a void beyond the ground's edge: nothing seen where the ground would show
     if not any(o.type in (HazardType.STEP_DOWN, HazardType.STAIRS_DOWN, HazardType.DROP_OFF)
                for o in observations):
-        void = _void_drop_off(model, points.shape, K, cam_h, g_far, x, y, z, g_mask,
+        void = _void_drop_off(model, full_shape, K, cam_h, g_far, x, y, z, g_mask,
                               corridor, ground_y, cfg)
         if void is not None:
             observations.append(void)
