@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from wearaid.config import Config
+from wearaid.errors import DataError, EndOfStream
 from wearaid.evaluate.frames import LabelledFrame
 from wearaid.hazards.rules import GroundState, Observation, detect_hazards
 from wearaid.hazards.tracking import FAMILY
@@ -162,8 +163,6 @@ def evaluate_walk(
     min_distance = [math.inf] * len(scenario.expect)
     ms: list[float] = []
     t_last = 0.0
-    from wearaid.errors import EndOfStream
-
     camera: Any
     if recording is not None:
         camera = open_replay_camera(config, path=recording, realtime=False)
@@ -261,8 +260,6 @@ def evaluate_hazards(
 def hazards_in_frame(frame: LabelledFrame, config: Config) -> list[Observation]:
     """The single-frame hazards of a labelled frame (no tracking): anyone's data, checked."""
     if frame.points is None:
-        from wearaid.errors import DataError
-
         raise DataError(f"{frame.name}: needs points (or depth with K) for the hazard layer")
     K = frame.K if frame.K is not None else np.eye(3)
     model = detect_planes(frame.points, config.planes, frame.up, K=frame.K,

@@ -60,15 +60,16 @@ def solve_sums(s: NDArray[np.float64]) -> tuple[float, float, float, bool]:
 
 
 @_jit
-def _rms_of(s: NDArray[np.float64], a: float, b: float, c: float) -> float:
-    n = s[0]
-    if n <= 0:
-        return 0.0
-    # Σ (a x + b y + c - w)² expanded in the sums.
-    val = (a * a * s[4] + b * b * s[6] + c * c * n + s[9]
-           + 2 * a * b * s[5] + 2 * a * c * s[1] + 2 * b * c * s[2]
-           - 2 * a * s[7] - 2 * b * s[8] - 2 * c * s[3])
-    return math.sqrt(max(val / n, 0.0))
+def solve_sums_batch(sums: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`solve_sums` for each row of (P, 10) sums: planes (P, 3) and ok (P,)."""
+    n_rows = sums.shape[0]
+    abc = np.zeros((n_rows, 3))
+    ok = np.zeros(n_rows, dtype=np.bool_)
+    for i in range(n_rows):
+        a, b, c, good = solve_sums(sums[i])
+        abc[i, 0], abc[i, 1], abc[i, 2] = a, b, c
+        ok[i] = good
+    return abc, ok
 
 
 @_jit

@@ -369,6 +369,18 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
     return np.ascontiguousarray(np.where(valid, cand, -1))
 
 
+def _level_as_up(
+    abc: NDArray[np.float64], up: NDArray[np.float64], cfg: ClusterConfig
+) -> NDArray[np.float64]:
+    """The normal of a fitted level (inverse-depth plane ``abc``) as the new up, unless it is
+    further than the allowed correction from ``up``."""
+    normal, _ = plane_from_abc(abc[None, :])
+    fitted = normal[0] * np.sign(normal[0] @ up)
+    if fitted @ up < np.cos(np.radians(cfg.up_correction_max_deg)):
+        return up
+    return np.asarray(fitted, dtype=np.float64)
+
+
 def _near_ground_up(
     fits: VoxelFits, normals: NDArray[np.float64], usable: NDArray[np.bool_],
     up: NDArray[np.float64], cfg: ClusterConfig,
@@ -391,13 +403,7 @@ def _near_ground_up(
     if fits.counts[ground].sum() < cfg.up_min_plane_points:
         return up
     abc, ok = solve_sums(fits.sums[ground].sum(axis=0, keepdims=True))
-    if not ok[0]:
-        return up
-    normal, _ = plane_from_abc(abc)
-    fitted = normal[0] * np.sign(normal[0] @ up)
-    if fitted @ up < np.cos(np.radians(cfg.up_correction_max_deg)):
-        return up
-    return np.asarray(fitted, dtype=np.float64)
+    return _level_as_up(abc[0], up, cfg) if ok[0] else up
 
 
 def _refined_up(
@@ -428,11 +434,7 @@ def _refined_up(
     p = points[mask][::4].astype(np.float64)  # a quarter of thousands of points is plenty
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0]
-    normal, _ = plane_from_abc(abc[None, :])
-    fitted = normal[0] * np.sign(normal[0] @ up)
-    if fitted @ up < np.cos(np.radians(cfg.up_correction_max_deg)):
-        return up
-    return np.asarray(fitted, dtype=np.float64)
+    return _level_as_up(abc, up, cfg)
 
 
 def _assign(

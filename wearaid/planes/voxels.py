@@ -29,13 +29,6 @@ def cell_size_px(width_px: int, config: VoxelConfig) -> int:
     return max(2, round(config.cell_px * width_px / 320.0))
 
 
-def inverse_depth_features(pts: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(..., 3) points to (x/z, y/z, 1/z)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / pts[..., 2]
-        return np.stack([pts[..., 0] * inv, pts[..., 1] * inv, inv], axis=-1)
-
-
 def plane_from_abc(abc: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Inverse-depth planes (..., 3) to unit normals facing the camera and offsets d."""
     norm = np.linalg.norm(abc, axis=-1)
@@ -44,21 +37,12 @@ def plane_from_abc(abc: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
 
 
 def solve_sums(sums: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Least-squares inverse-depth planes (P, 3) from (P, 10) sums; ok where well posed."""
-    n, sx, sy, sw = sums[:, 0], sums[:, 1], sums[:, 2], sums[:, 3]
-    sxx, sxy, syy, sxw, syw = sums[:, 4], sums[:, 5], sums[:, 6], sums[:, 7], sums[:, 8]
-    mat = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
-                    np.stack([sx, sy, n], -1)], -2)
-    rhs = np.stack([sxw, syw, sw], -1)
-    det = np.linalg.det(mat) if len(sums) else np.zeros(0)
-    ok = (n >= 3) & (np.abs(det) > 1e-20 * np.maximum(n, 1.0) ** 3)
-    mat[~ok] = np.eye(3)
-    rhs[~ok] = 0.0
-    abc = np.asarray(
-        np.linalg.solve(mat, rhs[..., None])[..., 0] if len(sums) else np.zeros((0, 3)),
-        dtype=np.float64,
-    )
-    return abc, np.asarray(ok, dtype=bool)
+    """Least-squares inverse-depth planes (P, 3) from (P, 10) sums; ok where well posed.
+
+    The same solve as the compiled kernels use (``_kernels.solve_sums``), row by row.
+    """
+    abc, ok = _kernels.solve_sums_batch(np.ascontiguousarray(sums, dtype=np.float64))
+    return np.asarray(abc, dtype=np.float64), np.asarray(ok, dtype=bool)
 
 
 def rms_of_sums(sums: NDArray[np.float64], abc: NDArray[np.float64]) -> NDArray[np.float64]:
