@@ -98,7 +98,7 @@ def test_belt_test_command_activates_every_motor_exactly_once(
     motors = 6
     with spawn_emulator(motors=motors) as emu:
         status = main(
-            ["belt", "test", "--port", emu.port, "--on-ms", "80", "--gap-ms", "40", "--json"]
+            ["belt", "test", "--port", emu.port, "--on-ms", "300", "--gap-ms", "40", "--json"]
         )
         emu.wait_for(lambda s: False, 0.1)  # let the last log line arrive
         log = emu.log
@@ -115,7 +115,7 @@ def test_belt_test_command_activates_every_motor_exactly_once(
 
 def test_belt_test_command_prints_a_table(capsys: pytest.CaptureFixture[str]) -> None:
     with spawn_emulator(motors=4) as emu:
-        status = main(["belt", "test", "--port", emu.port, "--on-ms", "30", "--gap-ms", "10"])
+        status = main(["belt", "test", "--port", emu.port, "--on-ms", "300", "--gap-ms", "10"])
     out = capsys.readouterr()
     assert status == 0
     assert "4/4 motors acknowledged and reported on" in out.out

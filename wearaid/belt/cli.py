@@ -54,6 +54,13 @@ def check_motors(
             link.set_motors([MotorSetting(motor, intensity, on_ms)])
             rtt = (time.monotonic() - started) * _MS_PER_S
             active = bool(link.status().active_mask >> motor & 1)
+            asked_after_ms = (time.monotonic() - started) * _MS_PER_S
+            if not active and asked_after_ms >= on_ms:
+                print(
+                    f"motor {motor}: STATUS answered {asked_after_ms:.0f} ms after the SET, "
+                    f"after the {on_ms} ms pulse had ended: use a longer --on-ms",
+                    file=sys.stderr,
+                )
         except NackError as exc:
             answer = f"NACK {exc.code.name}"
         except LinkError as exc:
