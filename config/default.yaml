@@ -72,8 +72,8 @@ planes:
   clustering: {up_correction_max_deg: 6.0, up_min_plane_points: 2000, up_near_range_m: 3.0, up_recluster_deg: 1.0,
     candidates: 5, angle_bin_deg: 1.0, horizontal_max_deg: 15.0, vertical_min_deg: 70.0, tilted_min_share: 0.5,
     azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.05,
-    min_plane_separation_m: 0.035, max_offset_peaks: 24, min_plane_points: 60, point_inlier_m: 0.03,
-    point_inlier_max_m: 0.15}
+    min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
+    min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
   prior_pitch_deg: 30.0
 
 hazards:
@@ -100,6 +100,7 @@ hazards:
     stairs_slope_deg:
     - 20.0
     - 50.0
+    stairs_min_correlation: 0.6
     edge_bin_m: 0.1
     obstacle_min_height_m: 0.15
     obstacle_noise_m: 0.012

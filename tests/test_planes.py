@@ -21,7 +21,13 @@ from wearaid.evaluate.planes import misclassification
 from wearaid.planes.config import PlanesConfig, TensorVotingConfig
 from wearaid.planes.detector import HORIZONTAL, VERTICAL, detect_planes
 from wearaid.planes.tensor_voting import tensor_vote
-from wearaid.planes.voxels import cell_size_px, fit_voxels
+from wearaid.planes.voxels import (
+    cell_size_px,
+    fit_voxels,
+    plane_from_abc,
+    solve_sums,
+    solve_sums_upright,
+)
 
 CONFIG = load_config(CONFIG_DIR / "sim.yaml")
 TV = TensorVotingConfig()
@@ -168,6 +174,46 @@ def test_tensor_voting_beats_ransac_on_noisy_steps() -> None:
     raw_err = np.median(_angle_deg(fits.normals[ground], up[None, :]))
     tv_err = np.median(_angle_deg(voted.normals[ground], up[None, :]))
     assert tv_err < raw_err / 2
+
+
+def _sums_of(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    x, y, w = points[:, 0] / points[:, 2], points[:, 1] / points[:, 2], 1.0 / points[:, 2]
+    return np.array([[len(x), x.sum(), y.sum(), w.sum(), (x * x).sum(), (x * y).sum(),
+                      (y * y).sum(), (x * w).sum(), (y * w).sum(), (w * w).sum()]])
+
+
+def test_upright_fit_is_exactly_upright_and_recovers_a_wall() -> None:
+    up = np.array([0.0, -math.cos(math.radians(30)), -math.sin(math.radians(30))])
+    forward = np.cross(np.array([1.0, 0.0, 0.0]), up)  # horizontal, away from the camera
+    rng = np.random.default_rng(3)
+    # A wall 2 m ahead, 1.2 m wide and 0.15 m tall (a riser's thin band), noise along the rays.
+    a, b = rng.uniform(-0.6, 0.6, 400), rng.uniform(-1.5, -1.35, 400)
+    side = np.cross(up, forward)
+    wall = 2.0 * forward + a[:, None] * side + b[:, None] * up
+    wall *= (1.0 + rng.normal(0.0, 0.004, 400))[:, None]
+    sums = _sums_of(wall)
+    free, ok = solve_sums(sums)
+    fitted, ok_upright = solve_sums_upright(sums, up)
+    assert ok[0] and ok_upright[0]
+    n_free, _ = plane_from_abc(free)
+    n_up, d_up = plane_from_abc(fitted)
+    assert abs(float(n_up[0] @ up)) < 1e-9  # exactly upright
+    assert _angle_deg(n_up, forward[None, :])[0] < 1.0
+    assert d_up[0] == pytest.approx(2.0, abs=0.02)
+    # The thin band leaves the free fit's tilt loose; the constrained one has none to lose.
+    assert _angle_deg(n_free, forward[None, :])[0] >= _angle_deg(n_up, forward[None, :])[0]
+
+
+def test_riser_planes_are_upright_in_the_model() -> None:
+    points, labels, up, K = stepped_cloud([2.2, 2.5], [0.16, 0.32], noise_at_1m=0.006, seed=11)
+    model = detect_planes(points, CONFIG.planes, up, K=K)
+    risers = [p for p in model.planes if p.cls == VERTICAL and p.n_points > 100]
+    assert risers
+    assert all(p.tilt_deg == pytest.approx(90.0, abs=0.01) for p in risers)
+    mis, _ = misclassification(model.labels, labels, points)
+    loose = detect_planes(points, dataclasses.replace(CONFIG.planes, clustering=dataclasses.replace(
+        CONFIG.planes.clustering, upright_snap_deg=0.0)), up, K=K)
+    assert mis <= misclassification(loose.labels, labels, points)[0] + 0.005
 
 
 def test_up_is_estimated_without_an_imu() -> None:

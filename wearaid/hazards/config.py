@@ -60,6 +60,10 @@ class RuleConfig:
         (20.0, 50.0), help="slope of an unresolved flight (a stair's pitch is about 30-40 deg)",
         unit="deg", min=1.0, max=80.0,
     )
+    stairs_min_correlation: float = param(
+        0.6, help="an unresolved flight's height climbs with distance at least this steadily "
+        "(correlation of height with distance)", min=0.0, max=1.0,
+    )
     edge_bin_m: float = param(0.1, help="lateral bins in which a step's edge is traced",
                               unit="m", min=0.02, max=0.5)
     obstacle_min_height_m: float = param(0.15, help="points at least this above the ground "

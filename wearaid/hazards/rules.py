@@ -366,7 +366,7 @@ def _rises_like_stairs(
     corr = float(np.corrcoef(z, rise)[0, 1])
     low, high = np.tan(np.radians(cfg.stairs_slope_deg[0])), np.tan(np.radians(
         cfg.stairs_slope_deg[1]))
-    return bool(low <= slope <= high and corr >= 0.6)
+    return bool(low <= slope <= high and corr >= cfg.stairs_min_correlation)
 
 
 def _obstacles(

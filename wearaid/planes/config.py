@@ -100,6 +100,11 @@ class ClusterConfig:
     min_plane_separation_m: float = param(0.035, help="parallel planes closer than this are "
                                           "one (below the 4 cm smallest step)", unit="m",
                                           min=0.005, max=0.5)
+    min_upright_separation_m: float = param(
+        0.08, help="parallel upright planes closer than this are one (a riser's thin voxels "
+        "scatter its offset; the next riser is a tread's depth away)", unit="m", min=0.005,
+        max=0.5,
+    )
     max_offset_peaks: int = param(24, help="strongest offset-vote peaks examined per "
                                   "orientation cluster", min=1, max=1000)
     min_plane_points: int = param(60, help="a plane or segment needs this many points",
@@ -109,6 +114,11 @@ class ClusterConfig:
                                   min=0.001, max=0.5)
     point_inlier_max_m: float = param(0.15, help="cap on the per-point inlier distance",
                                       unit="m", min=0.01, max=1.0)
+    upright_snap_deg: float = param(
+        35.0, help="a plane of a vertical cluster whose free fit is within this of upright is "
+        "fitted constrained upright (a riser's thin band cannot fix its tilt); 0 never",
+        unit="deg", min=0.0, max=45.0,
+    )
 
 
 @dataclass(frozen=True)

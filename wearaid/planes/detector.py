@@ -29,7 +29,14 @@ from wearaid.planes import _kernels
 from wearaid.planes.config import ClusterConfig, PlanesConfig
 from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch
 from wearaid.planes.tensor_voting import tensor_vote
-from wearaid.planes.voxels import VoxelFits, cell_size_px, fit_voxels, plane_from_abc, solve_sums
+from wearaid.planes.voxels import (
+    VoxelFits,
+    cell_size_px,
+    fit_voxels,
+    plane_from_abc,
+    solve_sums,
+    solve_sums_upright,
+)
 
 #: Plane classes, the same codes as the per-pixel labels.
 HORIZONTAL, VERTICAL, OTHER = LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_OTHER
@@ -133,9 +140,11 @@ def estimate_up(
 
 def _offset_peaks(
     values: NDArray[np.float64], sigmas: NDArray[np.float64], weights: NDArray[np.float64],
-    cfg: ClusterConfig, min_weight: float,
+    cfg: ClusterConfig, min_weight: float, separation_m: float | None = None,
 ) -> NDArray[np.float64]:
-    """Modes of the Gaussian-kernel vote density of ``values`` (Hough on offset)."""
+    """Modes of the Gaussian-kernel vote density of ``values`` (Hough on offset), at least
+    ``separation_m`` apart (default ``cfg.min_plane_separation_m``)."""
+    sep = cfg.min_plane_separation_m if separation_m is None else separation_m
     if len(values) == 0:
         return np.zeros(0)
     lo, hi = values.min() - 3 * sigmas.max(), values.max() + 3 * sigmas.max()
@@ -163,9 +172,9 @@ def _offset_peaks(
     peaks: list[float] = []
     for idx in cand:
         pos = grid[idx]
-        if all(abs(pos - p) >= cfg.min_plane_separation_m for p in peaks):
+        if all(abs(pos - p) >= sep for p in peaks):
             # The mass a peak collects: the votes within one separation of it.
-            near = np.abs(values - pos) <= np.maximum(2.5 * sigmas, cfg.min_plane_separation_m)
+            near = np.abs(values - pos) <= np.maximum(2.5 * sigmas, sep)
             if weights[near].sum() >= min_weight:
                 peaks.append(float(pos))
     return np.array(sorted(peaks))
@@ -224,6 +233,7 @@ class _VoxelClusters:
     plane: NDArray[np.int64]  # (V,) plane cluster per voxel, -1 none
     n_planes: int
     angle_peaks: NDArray[np.float64]  # the orientation clusters, degrees from level
+    n_level: int = 0  # planes 0..n_level-1 are the level ones, the rest upright
 
 
 def _angle_to_up(normals: NDArray[np.float64], up: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -277,6 +287,11 @@ def _class_by_peaks(
         return np.where(angle_deg <= cfg.horizontal_max_deg, HORIZONTAL,
                         np.where(angle_deg >= cfg.vertical_min_deg, VERTICAL, OTHER))
     nearest = peaks[np.argmin(np.abs(angle_deg[:, None] - peaks[None, :]), axis=1)]
+    # A level or upright plane keeps its class where the voxels voted no peak in its zone.
+    if not np.any(peaks >= cfg.vertical_min_deg):
+        nearest = np.where(angle_deg >= cfg.vertical_min_deg, 90.0, nearest)
+    if not np.any(peaks <= cfg.horizontal_max_deg):
+        nearest = np.where(angle_deg <= cfg.horizontal_max_deg, 0.0, nearest)
     return np.where(nearest <= cfg.horizontal_max_deg, HORIZONTAL,
                     np.where(nearest >= cfg.vertical_min_deg, VERTICAL, OTHER))
 
@@ -306,6 +321,7 @@ def _cluster_voxels(
     which = _assign_to_peaks(heights, sigma[h_idx], peaks)
     plane[h_idx[which >= 0]] = which[which >= 0]
     n_planes += len(peaks)
+    n_level = n_planes
 
     v_idx = np.flatnonzero(vert)
     if len(v_idx):
@@ -324,11 +340,13 @@ def _cluster_voxels(
                 continue
             direction = np.cos(np.radians(pos)) * e1 + np.sin(np.radians(pos)) * e2
             offs = fits.centroids[members] @ direction
-            o_peaks = _offset_peaks(offs, sigma[members], weight[members], cfg, min_w)
+            o_peaks = _offset_peaks(offs, sigma[members], weight[members], cfg, min_w,
+                                    cfg.min_upright_separation_m)
             o_which = _assign_to_peaks(offs, sigma[members], o_peaks)
             plane[members[o_which >= 0]] = n_planes + o_which[o_which >= 0]
             n_planes += len(o_peaks)
-    return _VoxelClusters(cls=cls, plane=plane, n_planes=n_planes, angle_peaks=angle_peaks)
+    return _VoxelClusters(cls=cls, plane=plane, n_planes=n_planes, angle_peaks=angle_peaks,
+                          n_level=n_level)
 
 
 def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int) -> (
@@ -437,8 +455,32 @@ def _refined_up(
     return _level_as_up(abc, up, cfg)
 
 
+def _upright(clusters: _VoxelClusters, cfg: ClusterConfig) -> NDArray[np.bool_]:
+    """(P,) the planes that may be fitted constrained upright: those of the vertical
+    clusters."""
+    return np.arange(clusters.n_planes) >= clusters.n_level
+
+
+def _solve(
+    sums: NDArray[np.float64], upright: NDArray[np.bool_], up: NDArray[np.float64],
+    cfg: ClusterConfig,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Least-squares planes of sums; the ``upright`` ones whose free fit is within
+    ``upright_snap_deg`` of upright are fitted constrained upright (a riser's thin band cannot
+    fix its tilt; the built world's upright faces are upright)."""
+    abc, ok = solve_sums(sums)
+    if np.any(upright):
+        free_n, _ = plane_from_abc(abc[upright])
+        near = np.abs(free_n @ up) <= np.sin(np.radians(cfg.upright_snap_deg))
+        idx = np.flatnonzero(upright)[near]
+        if len(idx):
+            abc[idx], ok[idx] = solve_sums_upright(sums[idx], up)
+    return abc, ok
+
+
 def _assign(
-    points: NDArray[np.float32], fits: VoxelFits, clusters: _VoxelClusters, cfg: ClusterConfig
+    points: NDArray[np.float32], fits: VoxelFits, clusters: _VoxelClusters, cfg: ClusterConfig,
+    up: NDArray[np.float64],
 ) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.int64]]:
     """Every point joins the nearest candidate plane of its cell's neighbourhood.
 
@@ -453,16 +495,27 @@ def _assign(
     plane_sums = np.zeros((n_planes, fits.sums.shape[1]))
     has = clusters.plane >= 0
     np.add.at(plane_sums, clusters.plane[has], fits.sums[has])
-    abc, _ = solve_sums(plane_sums)
+    upright = _upright(clusters, cfg)
+    abc, _ = _solve(plane_sums, upright, up, cfg)
     cand = _cell_candidates(fits, clusters.plane, cfg.candidates)
-    point_plane = np.full((height, width), -1, dtype=np.int32)
-    sums = plane_sums
-    for _ in range(2):  # assign, refit from the assigned points, assign again
+    return _assign_to(points, fits, cand, abc, cfg, upright, up)
+
+
+def _assign_to(
+    points: NDArray[np.float32], fits: VoxelFits, cand: NDArray[np.int64],
+    abc: NDArray[np.float64], cfg: ClusterConfig, upright: NDArray[np.bool_],
+    up: NDArray[np.float64], passes: int = 2,
+) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.int64]]:
+    """Assign every point among its cell's candidates and refit the planes (the ``upright``
+    ones constrained so), ``passes`` times."""
+    abc = abc.copy()
+    point_plane = np.full(points.shape[:2], -1, dtype=np.int32)
+    for _ in range(passes):
         point_plane, sums = _kernels.assign_points(
             points, fits.cell, fits.cols, fits.rows, cand, np.ascontiguousarray(abc),
             cfg.point_inlier_m, cfg.point_inlier_max_m,
         )
-        new_abc, ok = solve_sums(sums)
+        new_abc, ok = _solve(sums, upright, up, cfg)
         abc[ok] = new_abc[ok]
     return point_plane, abc, sums[:, 0].astype(np.int64)
 
@@ -539,7 +592,7 @@ def detect_planes(
     # than a fraction of a degree (a noisy IMU), cluster once more with the corrected one.
     for _pass in range(2):
         clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg)
-        point_plane, abc, p_count = _assign(points, fits, clusters, cfg)
+        point_plane, abc, p_count = _assign(points, fits, clusters, cfg, up_vec)
         p_n, _ = plane_from_abc(abc)
         new_up = _refined_up(up_vec, points, point_plane, p_n, p_count, cfg)
         if new_up @ prior_up < 0:
@@ -548,7 +601,8 @@ def detect_planes(
         up_vec = new_up
         if moved < cfg.up_recluster_deg:
             break
-    n_planes = clusters.n_planes
+    upright = _upright(clusters, cfg)
+    n_planes = len(abc)
     plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
@@ -578,7 +632,7 @@ def detect_planes(
         sums, mins, maxs, area, mean = _kernels.segment_stats(
             points, seg_img, n_seg, rotation, 0.0, fx, np.ascontiguousarray(seg_normals_guess)
         )
-        s_abc, ok = solve_sums(sums)
+        s_abc, ok = _solve(sums, upright[seg_plane], up_vec, cfg)
         s_abc[~ok] = abc[seg_plane[~ok]]
         s_n, s_d = plane_from_abc(s_abc)
         s_tilt = _angle_to_up(s_n, up_vec)
