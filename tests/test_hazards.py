@@ -61,6 +61,23 @@ def test_stairs_up_count_riser_and_tread() -> None:
     assert flight.distance_m == pytest.approx(2.0, abs=0.1)
 
 
+def test_one_odd_tread_in_four_keeps_a_flight_regular() -> None:
+    from wearaid.hazards.rules import _regular_flight
+
+    rules = CONFIG.hazards.rules
+    rises = np.array([0.13, 0.14, 0.16, 0.15, 0.14, 0.11])  # stairs_up_6 at 1.85 m, measured
+    treads = np.array([0.36, 0.33, 0.31, 0.15, 1.06])
+    assert not _regular_flight(rises, treads, rules)  # two odd treads in five links
+    assert _regular_flight(rises, np.array([0.36, 0.33, 0.31, 0.15, 0.30]), rules)
+    # A short flight gets no slack: three levels, one tread too short, is no flight.
+    assert not _regular_flight(rises[:3], np.array([0.30, 0.10]), rules)
+    assert _regular_flight(rises[:3], np.array([0.30, 0.28]), rules)
+    # Risers must be alike (within the tolerance of their median) and no taller than a riser.
+    assert not _regular_flight(np.array([0.15, 0.15, 0.30, 0.15]), treads[:3] * 0 + 0.3, rules)
+    assert not _regular_flight(np.array([0.15, 0.15, 0.27, 0.27, 0.15]), treads[:4] * 0 + 0.3,
+                               rules)
+
+
 def test_an_edge_with_nothing_beyond_is_a_drop_off() -> None:
     # The level 2 m below first shows beyond 6 m: within range, nothing is seen past the edge.
     points, _, up, K = stepped_cloud([3.0], [-2.0], noise_at_1m=0.003, seed=4)

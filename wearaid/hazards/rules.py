@@ -124,6 +124,23 @@ def _chain(levels: list[_Level], upward: bool, cfg: RuleConfig) -> list[_Level]:
     return chain
 
 
+def _regular_flight(
+    rises: NDArray[np.float64], treads: NDArray[np.float64], cfg: RuleConfig
+) -> bool:
+    """Risers alike and treads of a stair's depth, one odd link in four allowed.
+
+    A level's near edge is traced from its nearest points, which block matching smears by a
+    few centimetres: one short or long tread must not turn a flight of six into "a step".
+    """
+    if not np.all(np.abs(rises) <= cfg.riser_max_m):
+        return False
+    alike = np.abs(np.abs(rises) - np.median(np.abs(rises))) <= cfg.riser_tolerance_m
+    deep = (treads >= cfg.tread_min_m) & (treads <= cfg.tread_max_m)
+    allowed = len(rises) // 4  # odd links tolerated: none in a flight of up to three
+    return bool((~alike).sum() <= allowed and (~deep).sum() <= allowed
+                and cfg.tread_min_m <= float(np.median(treads)) <= cfg.tread_max_m)
+
+
 def detect_hazards(
     model: PlanarModel, points: NDArray[np.float32], ground: GroundState,
     config: HazardsConfig, K: NDArray[np.float64],
@@ -259,12 +276,7 @@ def detect_hazards(
         rises[0] = first.edge_rise_m
         treads = np.diff([lv.z_near for lv in chain])
         conf = float(np.clip(first.count / 1500.0, 0.2, 1.0))
-        regular = (
-            len(chain) >= 2
-            and np.ptp(rises) <= 2 * cfg.riser_tolerance_m
-            and np.all(np.abs(rises) <= cfg.riser_max_m)
-            and np.all((treads >= cfg.tread_min_m) & (treads <= cfg.tread_max_m))
-        )
+        regular = len(chain) >= 2 and _regular_flight(rises, treads, cfg)
         if abs(first.edge_rise_m) > cfg.step_max_m:
             if not upward:
                 observations.append(Observation(HazardType.DROP_OFF, ex, ez, first.edge_rise_m,
