@@ -74,6 +74,9 @@ class ClusterConfig:
                                      "correct the up vector", min=10, max=10000000)
     up_near_range_m: float = param(3.0, help="the ground is fitted out to this depth to refine "
                                    "the up vector", unit="m", min=0.5, max=20.0)
+    up_fit_points: int = param(6000, help="about this many of the near ground's points are "
+                               "fitted for the up vector (they are strided down to it)", min=100,
+                               max=10000000)
     up_recluster_deg: float = param(1.0, help="cluster again when the up vector was corrected "
                                     "by more than this", unit="deg", min=0.01, max=30.0)
     candidates: int = param(5, help="planes each point may choose among (its cell's and "

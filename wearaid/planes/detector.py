@@ -449,7 +449,9 @@ def _refined_up(
     mask = near & (point_plane == ground)
     if mask.sum() < cfg.up_min_plane_points:
         return up
-    p = points[mask][::4].astype(np.float64)  # a quarter of thousands of points is plenty
+    # Some thousands of the near ground's points fix its plane: stride down to about that.
+    idx = np.flatnonzero(mask)
+    p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0]
     return _level_as_up(abc, up, cfg)
