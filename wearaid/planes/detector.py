@@ -453,7 +453,7 @@ def _refined_up(
     idx = np.flatnonzero(mask)
     p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
-    abc = np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0]
+    abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
     return _level_as_up(abc, up, cfg)
 
 
