@@ -14,13 +14,9 @@
 set -euo pipefail
 
 SRC=$(cd "$(dirname "$0")/.." && pwd)
-PREFIX=${PREFIX:-/opt/wearaid}
-ETC_DIR=${ETC_DIR:-/etc/wearaid}
+# shellcheck source=deploy/common.sh
+. "$SRC/deploy/common.sh"
 PYTHON=${PYTHON:-python3}
-UNIT_DIR=${UNIT_DIR:-/etc/systemd/system}
-RULES_DIR=${RULES_DIR:-/etc/udev/rules.d}
-SERVICE_USER=wearaid
-DRY_RUN=${DRY_RUN:-0}
 START=0
 for arg in "$@"; do
   case "$arg" in
@@ -30,15 +26,7 @@ for arg in "$@"; do
   esac
 done
 
-run() {
-  echo "+ $*" >&2
-  if [ "$DRY_RUN" != 1 ]; then "$@"; fi
-}
-
-if [ "$DRY_RUN" != 1 ] && [ "$(id -u)" -ne 0 ]; then
-  echo "install.sh: run as root (sudo), or with DRY_RUN=1 to see the steps" >&2
-  exit 1
-fi
+require_root install.sh
 
 echo "install.sh: system packages" >&2
 run apt-get install -y --no-install-recommends python3-venv python3-dev gcc libasound2-dev \

@@ -6,12 +6,8 @@
 #   DRY_RUN=1 deploy/uninstall.sh      # print what would be done
 set -euo pipefail
 
-PREFIX=${PREFIX:-/opt/wearaid}
-ETC_DIR=${ETC_DIR:-/etc/wearaid}
-UNIT_DIR=${UNIT_DIR:-/etc/systemd/system}
-RULES_DIR=${RULES_DIR:-/etc/udev/rules.d}
-SERVICE_USER=wearaid
-DRY_RUN=${DRY_RUN:-0}
+# shellcheck source=deploy/common.sh
+. "$(dirname "$0")/common.sh"
 PURGE=0
 for arg in "$@"; do
   case "$arg" in
@@ -21,15 +17,7 @@ for arg in "$@"; do
   esac
 done
 
-run() {
-  echo "+ $*" >&2
-  if [ "$DRY_RUN" != 1 ]; then "$@"; fi
-}
-
-if [ "$DRY_RUN" != 1 ] && [ "$(id -u)" -ne 0 ]; then
-  echo "uninstall.sh: run as root (sudo), or with DRY_RUN=1 to see the steps" >&2
-  exit 1
-fi
+require_root uninstall.sh
 
 if [ -e "$UNIT_DIR/wearaid.service" ]; then
   # `|| true`: a service that is already stopped or was never enabled is fine here.

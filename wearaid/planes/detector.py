@@ -457,7 +457,7 @@ def _refined_up(
     return _level_as_up(abc, up, cfg)
 
 
-def _upright(clusters: _VoxelClusters, cfg: ClusterConfig) -> NDArray[np.bool_]:
+def _upright(clusters: _VoxelClusters) -> NDArray[np.bool_]:
     """(P,) the planes that may be fitted constrained upright: those of the vertical
     clusters."""
     return np.arange(clusters.n_planes) >= clusters.n_level
@@ -497,22 +497,12 @@ def _assign(
     plane_sums = np.zeros((n_planes, fits.sums.shape[1]))
     has = clusters.plane >= 0
     np.add.at(plane_sums, clusters.plane[has], fits.sums[has])
-    upright = _upright(clusters, cfg)
+    upright = _upright(clusters)
     abc, _ = _solve(plane_sums, upright, up, cfg)
     cand = _cell_candidates(fits, clusters.plane, cfg.candidates)
-    return _assign_to(points, fits, cand, abc, cfg, upright, up)
-
-
-def _assign_to(
-    points: NDArray[np.float32], fits: VoxelFits, cand: NDArray[np.int64],
-    abc: NDArray[np.float64], cfg: ClusterConfig, upright: NDArray[np.bool_],
-    up: NDArray[np.float64], passes: int = 2,
-) -> tuple[NDArray[np.int32], NDArray[np.float64], NDArray[np.int64]]:
-    """Assign every point among its cell's candidates and refit the planes (the ``upright``
-    ones constrained so), ``passes`` times."""
-    abc = abc.copy()
-    point_plane = np.full(points.shape[:2], -1, dtype=np.int32)
-    for _ in range(passes):
+    point_plane = np.full((height, width), -1, dtype=np.int32)
+    sums = plane_sums
+    for _ in range(2):  # assign, refit from the assigned points, assign again
         point_plane, sums = _kernels.assign_points(
             points, fits.cell, fits.cols, fits.rows, cand, np.ascontiguousarray(abc),
             cfg.point_inlier_m, cfg.point_inlier_max_m,
@@ -603,8 +593,8 @@ def detect_planes(
         up_vec = new_up
         if moved < cfg.up_recluster_deg:
             break
-    upright = _upright(clusters, cfg)
-    n_planes = len(abc)
+    upright = _upright(clusters)
+    n_planes = clusters.n_planes
     plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
