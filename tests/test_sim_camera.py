@@ -61,12 +61,19 @@ def test_paced_walk_keeps_the_rigs_rate() -> None:
         warm.read()
     with open_sim_camera(config, scenario="flat_sidewalk", duration_s=0.3) as camera:
         start = time.monotonic()
-        frames = [camera.read() for _ in range(4)]
+        frames, returned = [], []
+        for _ in range(4):
+            frames.append(camera.read())
+            returned.append(time.monotonic() - start)
         elapsed = time.monotonic() - start
     # frame i is due i / fps after the first: the read of frame 3 cannot come before 0.15 s
     assert elapsed >= 3 / SMALL_RIG["fps"] - 0.005
-    gaps = np.diff([f.t_s for f in frames])
-    assert np.all(gaps > 0.5 / SMALL_RIG["fps"])
+    # No frame comes before it is due. (Not "evenly spaced": a reader that a slow render has
+    # left behind gets the frame due now at once, as from a live camera; the CI machine's
+    # load did that once, and a spacing assertion failed there.)
+    assert all(
+        t >= f.index / SMALL_RIG["fps"] - 0.005 for f, t in zip(frames, returned, strict=True)
+    )
     assert [f.source_t_s * SMALL_RIG["fps"] for f in frames] == pytest.approx(
         [f.index for f in frames]
     )
