@@ -59,6 +59,8 @@ depth:
   speckle_range: 2
   texture_threshold: 1.5
   border_margin_px: 2
+  dither_px: 0.5               # two matches half a pixel apart, averaged (cancels pixel locking)
+  dither_agreement_px: 1.0
   mode: sgbm_3way
   min_range_m: 0.3
   max_range_m: 6.0
@@ -73,7 +75,7 @@ planes:
     candidates: 5, angle_bin_deg: 1.0, horizontal_max_deg: 15.0, vertical_min_deg: 70.0, tilted_min_share: 0.5,
     azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.05,
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
-    min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
+    min_plane_points: 60, residual_peak_factor: 0.0, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
   prior_pitch_deg: 30.0
 
 hazards:

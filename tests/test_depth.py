@@ -47,6 +47,37 @@ def test_cloud_is_in_the_camera_frame_and_range_limited() -> None:
     assert set(result.timings_ms) == {"rectify", "disparity", "cloud"}
 
 
+def test_dithered_matching_undoes_sgbms_pixel_locking() -> None:
+    """Two matches half a pixel apart: sub-pixel estimates no longer pile up at whole pixels,
+    and the ground's disparity is nearer the truth than one match's."""
+    from dataclasses import replace
+
+    from wearaid.sim.render import renderer_for, rig_calibration
+    from wearaid.sim.scenario import load_scenario
+
+    renderer = renderer_for(load_scenario("curb_up"), CONFIG.sim)
+    calib = rig_calibration(CONFIG.sim)
+    once = DepthStage(calib, replace(CONFIG.depth, dither_px=0.0))
+    dithered = DepthStage(calib, CONFIG.depth)
+    assert CONFIG.depth.dither_px == 0.5
+    locked, error = {}, {}
+    for name, stage in (("once", once), ("dithered", dithered)):
+        fracs, errs = [], []
+        for t in (0.5, 2.5):
+            rendered = renderer.render(t, 0)
+            disp = stage.disparity(rendered.left, rendered.right)
+            truth = stage.K[0, 0] * stage.baseline_m / rendered.depth
+            ok = np.isfinite(disp) & np.isfinite(truth)
+            fracs.append(np.abs(disp[ok] - np.round(disp[ok])))
+            errs.append(np.abs(disp[ok] - truth[ok]))
+        # The share within 1/8 px of a whole pixel: a quarter if the estimates were unbiased.
+        locked[name] = float(np.mean(np.concatenate(fracs) < 0.125))
+        error[name] = float(np.median(np.concatenate(errs)))
+    assert locked["once"] > 0.40  # measured 0.45
+    assert locked["dithered"] < locked["once"] - 0.08  # measured 0.32
+    assert error["dithered"] < 0.9 * error["once"]
+
+
 def test_bad_images_name_the_input() -> None:
     stage = DepthStage(StereoCalibration.ideal(64, 48, 60.0, 0.12), CONFIG.depth)
     grey = np.zeros((48, 64), np.uint8)

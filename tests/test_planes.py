@@ -309,3 +309,25 @@ def test_kinect_stairs(shared_data: Path, tmp_path: Path) -> None:
         mis, n = misclassification(model.labels, frame.labels, frame.points)
         assert n > 50000
         assert mis < 0.1
+
+
+def test_far_lower_level_is_found_by_the_second_offset_vote() -> None:
+    """cluttered_street 2.5 m before its curb down: the road beyond (dark asphalt, 3.7-6 m) votes
+    a low, wide bump beside the sidewalk's tall peak; only the second vote, among the level
+    voxels the first left over, makes it a plane (measured: 1376 points at -0.16 m, factor 4)."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    frame = next(scenario_frames(["cluttered_street"], CONFIG, [8.0], seed=0))
+    found = {}
+    assert CONFIG.planes.clustering.residual_peak_factor == 0.0  # off by default (README)
+    for factor in (4.0, 0.0):
+        clustering = dataclasses.replace(CONFIG.planes.clustering, residual_peak_factor=factor)
+        config = dataclasses.replace(
+            CONFIG, planes=dataclasses.replace(CONFIG.planes, clustering=clustering)
+        )
+        model, _ = run_method(frame, config, "tensor_voting")
+        found[factor] = [p for p in model.planes if p.cls == HORIZONTAL and p.n_points > 500
+                         and abs(p.height_m + 0.15) < 0.03]
+    assert found[4.0]
+    assert sum(p.n_points for p in found[4.0]) > 1000
+    assert not found[0.0]

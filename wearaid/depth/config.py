@@ -44,6 +44,15 @@ class DepthConfig:
         2, help="rows beyond half the block at the image's top and bottom left unknown",
         unit="px", min=0, max=64,
     )
+    dither_px: float = param(
+        0.5, help="match twice with the pair shifted to disparity offsets this far apart and "
+        "average: SGBM's sub-pixel estimate locks onto whole pixels and the half-pixel offset "
+        "cancels that bias; 0 matches once (half the time)", unit="px", min=0.0, max=1.0,
+    )
+    dither_agreement_px: float = param(
+        1.0, help="with dither_px, a pixel is kept only where the two matches agree this well",
+        unit="px", min=0.0, max=16.0,
+    )
     mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
     min_range_m: float = param(
         0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0

@@ -1,7 +1,8 @@
 """From a stereo pair to an organized metric point cloud.
 
 Rectification maps and the matcher are built once from the calibration (:class:`DepthStage`);
-each frame is then remapped, matched with OpenCV's semi-global block matching (its own
+each frame is then remapped, matched with OpenCV's semi-global block matching (twice, half a
+pixel apart, and averaged, to undo its sub-pixel locking; its own
 left-right consistency check and speckle filter on), and reprojected through the rectified
 pinhole model into an (H, W, 3) float32 cloud in the left camera's frame, NaN where unknown.
 """
@@ -25,6 +26,14 @@ _SGBM_MODES = {
     "hh": cv2.STEREO_SGBM_MODE_HH,
     "sgbm_3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
 }
+
+
+def _shift(image: NDArray[np.uint8], dx: float) -> NDArray[np.uint8]:
+    """``image`` moved right by ``dx`` pixels (bilinear; edge columns repeated)."""
+    m = np.array([[1.0, 0.0, dx], [0.0, 1.0, 0.0]], dtype=np.float32)
+    return np.asarray(cv2.warpAffine(image, m, (image.shape[1], image.shape[0]),
+                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+                      dtype=np.uint8)
 
 
 @dataclass(frozen=True)
@@ -131,11 +140,38 @@ class DepthStage:
             np.asarray(cv2.remap(right, m2x, m2y, cv2.INTER_LINEAR), dtype=np.uint8),
         )
 
-    def disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
-        """Disparity in pixels of a rectified pair, NaN where matching failed."""
+    def _match(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """One SGBM match in pixels, NaN where it failed."""
         raw = np.asarray(self._matcher.compute(left, right))
         disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
         disp[raw <= self.config.min_disparity * 16] = np.nan
+        return disp
+
+    def _dithered_match(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8]
+    ) -> NDArray[np.float32]:
+        """The mean of two matches whose disparities are offset by ``dither_px``.
+
+        SGBM's sub-pixel step (a parabola through aggregated costs) pulls estimates toward
+        whole pixels: on a slanted ground the disparity becomes a staircase of plateaus, which
+        the plane fits read as small fronto-parallel faces. Shifting the left and right images
+        by a quarter of the offset each way (both runs resampled alike) moves the locking
+        points by half a pixel between the runs, and the mean cancels the bias's main part.
+        Where the runs disagree by more than ``dither_agreement_px`` the pixel is unknown.
+        """
+        q = self.config.dither_px / 4.0
+        a = self._match(_shift(left, q), _shift(right, -q)) - np.float32(2 * q)
+        b = self._match(_shift(left, -q), _shift(right, q)) + np.float32(2 * q)
+        with np.errstate(invalid="ignore"):
+            agree = np.abs(a - b) <= self.config.dither_agreement_px
+        return np.where(agree, 0.5 * (a + b), np.nan).astype(np.float32)
+
+    def disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """Disparity in pixels of a rectified pair, NaN where matching failed."""
+        if self.config.dither_px > 0:
+            disp = self._dithered_match(left, right)
+        else:
+            disp = self._match(left, right)
         # The matching window hangs over the image's top and bottom there: no real match.
         border = self.config.block_size // 2 + self.config.border_margin_px
         disp[:border] = np.nan

@@ -112,6 +112,11 @@ class ClusterConfig:
                                   "orientation cluster", min=1, max=1000)
     min_plane_points: int = param(60, help="a plane or segment needs this many points",
                                   min=3, max=100000)
+    residual_peak_factor: float = param(
+        0.0, help="when > 0, the level voxels that no offset peak took vote once more, and a "
+        "peak of that second vote needs this many times min_plane_points (finds a far, noisy "
+        "lower road; costs false steps on hazard-free walks, see README); 0 = one vote",
+        min=0.0, max=1000.0)
     point_inlier_m: float = param(0.03, help="a point joins a nearby plane within this "
                                   "distance at 1 m (grows with depth squared)", unit="m",
                                   min=0.001, max=0.5)
