@@ -73,9 +73,11 @@ planes:
     passes: 2, self_weight: 1.0, confident_residual_m: 0.002, confident_self_weight: 10.0, outlier_saliency: 0.1}
   clustering: {up_correction_max_deg: 6.0, up_min_plane_points: 2000, up_near_range_m: 3.0, up_fit_points: 6000, up_recluster_deg: 1.0,
     candidates: 5, angle_bin_deg: 1.0, horizontal_max_deg: 15.0, vertical_min_deg: 70.0, tilted_min_share: 0.5,
-    azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.05,
+    azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.04,
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
-    min_plane_points: 60, residual_peak_factor: 0.0, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
+    min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
+  risers: {enabled: true, min_rise_m: 0.04, max_rise_m: 0.30, min_level_points: 300, min_columns: 12,
+    max_gap_px: 24.0, margin_px: 16.0}
   prior_pitch_deg: 30.0
 
 hazards:
@@ -102,6 +104,7 @@ hazards:
     stairs_slope_deg:
     - 20.0
     - 50.0
+    count_min_distance_m: 1.5
     stairs_min_correlation: 0.6
     edge_bin_m: 0.1
     obstacle_min_height_m: 0.15
@@ -127,6 +130,7 @@ hazards:
     confirm_hits: 3
     confirm_hits_fall: 2
     confirm_window: 6
+    count_window: 9
     hold_s: 1.2
     position_gain: 0.5
     velocity_gain: 0.2

@@ -12,10 +12,10 @@ from numpy.typing import NDArray
 from scenes import ramp_cloud, stepped_cloud
 
 from wearaid.config import CONFIG_DIR, load_config
-from wearaid.hazards.config import TrackingConfig
+from wearaid.hazards.config import HazardsConfig, TrackingConfig
 from wearaid.hazards.rules import GroundState, Observation, detect_hazards
 from wearaid.hazards.tracking import TrackerState, update_tracks
-from wearaid.hazards.types import HazardType
+from wearaid.hazards.types import Hazard, HazardType
 from wearaid.planes.detector import detect_planes
 
 CONFIG = load_config(CONFIG_DIR / "sim.yaml")
@@ -120,6 +120,24 @@ def test_tracker_confirms_then_holds_then_drops() -> None:
     assert out[0].distance_m < last.distance_m
     state, out = update_tracks(state, [], t + cfg.hold_s + 0.1, cfg)
     assert out == []
+
+
+def test_a_flights_count_is_the_best_supported_and_not_a_partial_one() -> None:
+    """Walking up to a 4-step flight: a far undercount (2) and one split level (5) do not stick,
+    and the counts seen once the flight is nearer than count_min_distance_m (its first steps
+    leaving the view, so the rules mark them incomplete) are no counts."""
+    cfg = TrackingConfig()
+    near = HazardsConfig().rules.count_min_distance_m
+    state = TrackerState()
+    out: list[Hazard] = []
+    for i in range(46):  # 1 m/s at 15 fps, from 4 m to 1.0 m
+        z = 4.0 - i / 15
+        n = 2 if i < 3 else 5 if i == 10 else 4 if z >= near else 2
+        ob = Observation(HazardType.STAIRS_UP, 0.0, z, 0.68, 2.0, 0.8, steps=n,
+                         count_complete=z >= near)
+        state, out = update_tracks(state, [ob], i / 15, cfg)
+        if i >= 5:
+            assert [h.steps for h in out] == [4], (i, z)
 
 
 def test_tracker_keeps_one_id_through_a_missed_frame_and_a_type_change() -> None:

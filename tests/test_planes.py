@@ -311,23 +311,53 @@ def test_kinect_stairs(shared_data: Path, tmp_path: Path) -> None:
         assert mis < 0.1
 
 
-def test_far_lower_level_is_found_by_the_second_offset_vote() -> None:
-    """cluttered_street 2.5 m before its curb down: the road beyond (dark asphalt, 3.7-6 m) votes
-    a low, wide bump beside the sidewalk's tall peak; only the second vote, among the level
-    voxels the first left over, makes it a plane (measured: 1376 points at -0.16 m, factor 4)."""
+def test_far_lower_level_votes_its_own_offset_peak() -> None:
+    """cluttered_street 2.5 m before its curb down: the road beyond (dark asphalt, 3.7-6 m) is a
+    level of its own. Its voxels' offset uncertainty is capped (offset_sigma_max_m 0.04) so that
+    their bump is not a shoulder of the sidewalk's peak; with the old cap, 0.05, it was."""
     from wearaid.evaluate.planes import run_method, scenario_frames
 
     frame = next(scenario_frames(["cluttered_street"], CONFIG, [8.0], seed=0))
     found = {}
-    assert CONFIG.planes.clustering.residual_peak_factor == 0.0  # off by default (README)
-    for factor in (4.0, 0.0):
-        clustering = dataclasses.replace(CONFIG.planes.clustering, residual_peak_factor=factor)
+    for cap in (CONFIG.planes.clustering.offset_sigma_max_m, 0.05):
+        clustering = dataclasses.replace(CONFIG.planes.clustering, offset_sigma_max_m=cap)
         config = dataclasses.replace(
             CONFIG, planes=dataclasses.replace(CONFIG.planes, clustering=clustering)
         )
         model, _ = run_method(frame, config, "tensor_voting")
-        found[factor] = [p for p in model.planes if p.cls == HORIZONTAL and p.n_points > 500
-                         and abs(p.height_m + 0.15) < 0.03]
-    assert found[4.0]
-    assert sum(p.n_points for p in found[4.0]) > 1000
-    assert not found[0.0]
+        found[cap] = sum(p.n_points for p in model.planes if p.cls == HORIZONTAL
+                         and p.n_points > 300 and abs(p.height_m + 0.15) < 0.03)
+    assert CONFIG.planes.clustering.offset_sigma_max_m == 0.04
+    assert found[0.04] > 800, found
+    assert found[0.05] == 0, found
+
+
+def _with_risers(enabled: bool) -> PlanesConfig:
+    return dataclasses.replace(
+        CONFIG.planes, risers=dataclasses.replace(CONFIG.planes.risers, enabled=enabled)
+    )
+
+
+def test_risers_are_rendered_between_adjacent_levels() -> None:
+    """A 15 cm step 2 m ahead, 4 mm noise at 1 m: tensor voting hands the riser's points to the
+    treads; rendering the face where the two levels meet gives most of them back (measured:
+    riser pixels labelled vertical 0.00 -> 0.67, misclassification 0.064 -> 0.022)."""
+    points, labels, up, K = stepped_cloud([2.0], [0.15], noise_at_1m=0.004, seed=1)
+    riser = labels == LABEL_VERTICAL
+    result = {}
+    for enabled in (False, True):
+        model = detect_planes(points, _with_risers(enabled), up, K=K)
+        result[enabled] = (misclassification(model.labels, labels, points)[0],
+                           float(np.mean(model.labels[riser] == LABEL_VERTICAL)))
+    assert result[False][1] < 0.1
+    assert result[True][1] > 0.5
+    assert result[True][0] < 0.6 * result[False][0]
+
+
+def test_no_riser_is_rendered_where_none_faces_the_walker() -> None:
+    """A step down (its riser faces away) and a flat ground: the rendering changes no label."""
+    for edges, heights in (([2.0], [-0.15]), ([], [])):
+        points, _, up, K = stepped_cloud(edges, heights, noise_at_1m=0.004, seed=2)
+        with_r = detect_planes(points, _with_risers(True), up, K=K)
+        without = detect_planes(points, _with_risers(False), up, K=K)
+        assert np.array_equal(with_r.labels, without.labels)

@@ -60,6 +60,10 @@ class RuleConfig:
         (20.0, 50.0), help="slope of an unresolved flight (a stair's pitch is about 30-40 deg)",
         unit="deg", min=1.0, max=80.0,
     )
+    count_min_distance_m: float = param(
+        1.5, help="a flight's step count is trusted only while its first riser is at least "
+        "this far (nearer, its first steps leave the eyepiece's view and the ground tracking "
+        "may take a tread for the ground: the count is partial)", unit="m", min=0.0, max=10.0)
     stairs_min_correlation: float = param(
         0.6, help="an unresolved flight's height climbs with distance at least this steadily "
         "(correlation of height with distance)", min=0.0, max=1.0,
@@ -117,6 +121,9 @@ class TrackingConfig:
                                    min=1, max=100)
     confirm_window: int = param(6, help="frames within which those detections must fall",
                                 min=1, max=200)
+    count_window: int = param(9, help="a flight's reported step count is the best supported of its "
+                              "last this many counts (the larger on a tie): far views split or "
+                              "merge levels now and then", min=1, max=1000)
     hold_s: float = param(1.2, help="a track unseen this long is dropped (it coasts until then)",
                           unit="s", min=0.0, max=30.0)
     position_gain: float = param(0.5, help="weight of a new detection's position", min=0.01,

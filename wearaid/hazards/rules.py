@@ -49,6 +49,7 @@ class Observation:
     steps: int | None = None
     riser_m: float | None = None
     tread_m: float | None = None
+    count_complete: bool = True  # a flight seen from far enough to be counted whole
 
     @property
     def distance_m(self) -> float:
@@ -288,6 +289,7 @@ def detect_hazards(
                 kind, ex, ez, float(chain[-1].rise_m), width, conf, steps=len(chain),
                 # Medians: one link (the first, where the ground meets it) may be off.
                 riser_m=float(np.median(np.abs(rises))), tread_m=float(np.median(treads)),
+                count_complete=float(np.hypot(ex, ez)) >= cfg.count_min_distance_m,
             ))
         else:
             kind = HazardType.STEP_UP if upward else HazardType.STEP_DOWN

@@ -54,6 +54,7 @@ class Track:
     riser_m: float | None = None
     tread_m: float | None = None
     confirmed: bool = False
+    step_counts: tuple[int, ...] = ()
 
     @property
     def type(self) -> HazardType:
@@ -125,7 +126,9 @@ def update_tracks(
             id=next_id, family=FAMILY[ob.type], x_m=ob.x_m, z_m=ob.z_m, vx_mps=0.0,
             vz_mps=0.0, height_m=ob.height_m, extent_m=ob.extent_m, confidence=ob.confidence,
             first_seen_s=t_s, last_seen_s=t_s, last_update_s=t_s, hit_frames=(frame,),
-            types=(ob.type,), steps=ob.steps, riser_m=ob.riser_m, tread_m=ob.tread_m,
+            types=(ob.type,), steps=ob.steps if ob.count_complete else None,
+            riser_m=ob.riser_m, tread_m=ob.tread_m,
+            step_counts=(ob.steps,) if ob.steps and ob.count_complete else (),
             confirmed=(config.confirm_hits_fall if FAMILY[ob.type] == "down"
                        else config.confirm_hits) <= 1,
         ))
@@ -162,7 +165,9 @@ def _merge_duplicates(tracks: list[Track], config: TrackingConfig) -> list[Track
             o, x_m=newer.x_m, z_m=newer.z_m, vx_mps=newer.vx_mps, vz_mps=newer.vz_mps,
             last_seen_s=max(o.last_seen_s, tr.last_seen_s), confirmed=o.confirmed or tr.confirmed,
             hit_frames=tuple(sorted(set(o.hit_frames) | set(tr.hit_frames))),
-            types=(*o.types, *tr.types)[-20:], steps=max(o.steps or 0, tr.steps or 0) or None,
+            types=(*o.types, *tr.types)[-20:],
+            steps=_commonest((*o.step_counts, *tr.step_counts)[-config.count_window:]),
+            step_counts=(*o.step_counts, *tr.step_counts)[-config.count_window:],
             confidence=max(o.confidence, tr.confidence), height_m=newer.height_m,
         )
     return kept
@@ -186,9 +191,12 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
     hits = (*(f for f in track.hit_frames if frame - f < cfg.confirm_window), frame)
     needed = cfg.confirm_hits_fall if track.family == "down" else cfg.confirm_hits
     confirmed = track.confirmed or len(hits) >= needed
-    steps = track.steps
-    if ob.steps is not None:
-        steps = max(steps or 0, ob.steps)
+    counts = track.step_counts
+    if ob.steps and ob.count_complete:
+        counts = (*counts, ob.steps)[-cfg.count_window:]
+    # A partial count (the first steps leaving the view) is no count: none is reported until
+    # a complete one comes, and a complete one is kept.
+    steps = _commonest(counts)
     return replace(
         track, x_m=x, z_m=z, vx_mps=vx, vz_mps=vz,
         height_m=track.height_m + g * (ob.height_m - track.height_m),
@@ -197,7 +205,18 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         last_seen_s=t_s, hit_frames=hits, types=(*track.types[-19:], ob.type), steps=steps,
         riser_m=ob.riser_m if ob.riser_m is not None else track.riser_m,
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
+        step_counts=counts,
     )
+
+
+def _commonest(counts: tuple[int, ...]) -> int | None:
+    """The best-supported step count: each count is weighted by the levels that make it (a
+    chain broken by one smeared tread undercounts a flight as often as a split level adds
+    one); the larger on a tie; None when there is none."""
+    if not counts:
+        return None
+    tally = Counter(counts)
+    return max(tally, key=lambda n: (tally[n] * n, n))
 
 
 def _report(track: Track) -> Hazard:

@@ -416,3 +416,20 @@ def segment_stats(
         if sums[i, 0] > 0:
             mean[i] /= sums[i, 0]
     return sums, mins, maxs, area, mean
+
+
+@_jit
+def column_extents(seg_img: NDArray[np.int32], n_seg: int) -> tuple[NDArray[np.int64],
+                                                                    NDArray[np.int64]]:
+    """(S, W) top (smallest row, H where absent) and bottom (largest row, -1) of each segment's
+    pixels in each image column."""
+    height, width = seg_img.shape
+    top = np.full((n_seg, width), height, dtype=np.int64)
+    bottom = np.full((n_seg, width), -1, dtype=np.int64)
+    for r in range(height):
+        for c in range(width):
+            s = seg_img[r, c]
+            if s >= 0:
+                top[s, c] = min(top[s, c], r)
+                bottom[s, c] = max(bottom[s, c], r)
+    return top, bottom

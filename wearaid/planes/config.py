@@ -98,7 +98,8 @@ class ClusterConfig:
                                 min=0.001, max=0.2)
     offset_sigma_m: float = param(0.005, help="offset uncertainty of a voxel at 1 m (grows "
                                   "with depth squared)", unit="m", min=0.001, max=0.2)
-    offset_sigma_max_m: float = param(0.05, help="cap on a voxel's offset uncertainty",
+    offset_sigma_max_m: float = param(0.04, help="cap on a voxel's offset uncertainty (a far "
+                                      "level beside the ground must still vote its own peak)",
                                       unit="m", min=0.005, max=0.5)
     min_plane_separation_m: float = param(0.035, help="parallel planes closer than this are "
                                           "one (below the 4 cm smallest step)", unit="m",
@@ -112,11 +113,6 @@ class ClusterConfig:
                                   "orientation cluster", min=1, max=1000)
     min_plane_points: int = param(60, help="a plane or segment needs this many points",
                                   min=3, max=100000)
-    residual_peak_factor: float = param(
-        0.0, help="when > 0, the level voxels that no offset peak took vote once more, and a "
-        "peak of that second vote needs this many times min_plane_points (finds a far, noisy "
-        "lower road; costs false steps on hazard-free walks, see README); 0 = one vote",
-        min=0.0, max=1000.0)
     point_inlier_m: float = param(0.03, help="a point joins a nearby plane within this "
                                   "distance at 1 m (grows with depth squared)", unit="m",
                                   min=0.001, max=0.5)
@@ -130,6 +126,27 @@ class ClusterConfig:
 
 
 @dataclass(frozen=True)
+class RiserConfig:
+    """Risers rendered between adjacent levels (wearaid/planes/risers.py)."""
+
+    enabled: bool = param(True, help="render the upright face between a level and the one a "
+                          "step above it where they meet in the image")
+    min_rise_m: float = param(0.04, help="smallest rise between the two levels", unit="m",
+                              min=0.0, max=1.0)
+    max_rise_m: float = param(0.30, help="largest rise between the two levels", unit="m",
+                              min=0.01, max=2.0)
+    min_level_points: int = param(300, help="a level takes part with this many points",
+                                  min=1, max=1000000)
+    min_columns: int = param(12, help="image columns (at 320 px width) in which the two levels "
+                             "must meet", min=1, max=10000)
+    max_gap_px: float = param(24.0, help="rows (at 320 px width) between the upper level's "
+                              "lowest pixel and the lower's highest, at most", unit="px",
+                              min=1.0, max=1000.0)
+    margin_px: float = param(16.0, help="rows (at 320 px width) beyond that gap that the "
+                             "rendering may relabel", unit="px", min=0.0, max=100.0)
+
+
+@dataclass(frozen=True)
 class PlanesConfig:
     """The planar step detector."""
 
@@ -138,6 +155,7 @@ class PlanesConfig:
     voxels: VoxelConfig = param(factory=VoxelConfig, help="voxel fits")
     tensor_voting: TensorVotingConfig = param(factory=TensorVotingConfig, help="tensor voting")
     clustering: ClusterConfig = param(factory=ClusterConfig, help="Hough clustering")
+    risers: RiserConfig = param(factory=RiserConfig, help="risers rendered between levels")
     prior_pitch_deg: float = param(30.0, help="eyepiece pitch assumed when there is no IMU, "
                                    "before the up vector is estimated from the data",
                                    unit="deg", min=-10.0, max=90.0)

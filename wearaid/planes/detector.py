@@ -28,6 +28,7 @@ from wearaid.errors import DataError
 from wearaid.planes import _kernels
 from wearaid.planes.config import ClusterConfig, PlanesConfig
 from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch
+from wearaid.planes.risers import render_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
     VoxelFits,
@@ -319,17 +320,6 @@ def _cluster_voxels(
     heights = fits.centroids[h_idx] @ up
     peaks = _offset_peaks(heights, sigma[h_idx], weight[h_idx], cfg, min_w)
     which = _assign_to_peaks(heights, sigma[h_idx], peaks)
-    # A second vote among the level voxels no peak took: a far, noisy level (the road beyond
-    # a curb) votes a low bump that the near ground's tall peak hides as its shoulder.
-    rest = np.flatnonzero(which < 0)
-    if cfg.residual_peak_factor > 0 and len(rest):
-        more = _offset_peaks(heights[rest], sigma[h_idx][rest], weight[h_idx][rest], cfg,
-                             min_w * cfg.residual_peak_factor)
-        more = more[np.all(np.abs(more[:, None] - peaks[None, :]) >= cfg.min_plane_separation_m,
-                           axis=1)] if len(peaks) else more
-        if len(more):
-            peaks = np.sort(np.r_[peaks, more])
-            which = _assign_to_peaks(heights, sigma[h_idx], peaks)
     plane[h_idx[which >= 0]] = which[which >= 0]
     n_planes += len(peaks)
     n_level = n_planes
@@ -670,6 +660,8 @@ def detect_planes(
                     tilt_deg=float(s_tilt[i]),
                 )
             )
+        labels, _ = render_risers(points, seg_img, planes, labels, rotation, ref_height,
+                                  config.risers)
     t3 = time.perf_counter()
     return PlanarModel(
         planes=planes,
