@@ -138,15 +138,15 @@ def test_median_p95_of_known_values() -> None:
 
 def test_planes_are_classified_with_our_thresholds() -> None:
     cluster = ClusterConfig()
-    assert (cluster.horizontal_max_deg, cluster.vertical_min_deg) == (15.0, 70.0)
+    assert (cluster.horizontal_max_deg, cluster.vertical_min_deg) == (20.0, 70.0)
 
     def tilted(deg: float) -> np.ndarray:
         rad = np.radians(deg)
         return np.array([0.0, -np.cos(rad), np.sin(rad)])
 
     assert class_of_normal(tilted(0.0), UP, cluster) == LABEL_HORIZONTAL
-    assert class_of_normal(-tilted(14.0), UP, cluster) == LABEL_HORIZONTAL  # either sign
-    assert class_of_normal(tilted(16.0), UP, cluster) == LABEL_OTHER
+    assert class_of_normal(-tilted(19.0), UP, cluster) == LABEL_HORIZONTAL  # either sign
+    assert class_of_normal(tilted(21.0), UP, cluster) == LABEL_OTHER
     assert class_of_normal(tilted(69.0), UP, cluster) == LABEL_OTHER
     assert class_of_normal(tilted(71.0), UP, cluster) == LABEL_VERTICAL
     assert class_of_normal(3.0 * tilted(90.0), UP, cluster) == LABEL_VERTICAL  # any length

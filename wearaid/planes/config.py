@@ -83,9 +83,10 @@ class ClusterConfig:
                             "neighbours')", min=1, max=27)
     angle_bin_deg: float = param(1.0, help="bin of the angle-to-up histogram", unit="deg",
                                  min=0.1, max=10.0)
-    horizontal_max_deg: float = param(15.0, help="a plane within this angle of level is "
-                                      "horizontal (a 1:12 ramp is 4.8 deg)", unit="deg",
-                                      min=1.0, max=45.0)
+    horizontal_max_deg: float = param(20.0, help="a plane within this angle of level is "
+                                      "horizontal (a 1:12 ramp is 4.8 deg; stereo smears a "
+                                      "tread 3 m away into its riser by 10-17 deg)",
+                                      unit="deg", min=1.0, max=45.0)
     vertical_min_deg: float = param(70.0, help="a plane at least this far from level is "
                                     "vertical", unit="deg", min=45.0, max=89.0)
     tilted_min_share: float = param(0.5, help="a tilted orientation cluster (neither level nor "
