@@ -54,7 +54,7 @@ class Track:
     riser_m: float | None = None
     tread_m: float | None = None
     confirmed: bool = False
-    step_counts: tuple[int, ...] = ()
+    step_counts: tuple[int, ...] = ()  # the last complete step counts seen (count_window)
 
     @property
     def type(self) -> HazardType:

@@ -132,18 +132,24 @@ def render_risers(
     return out, risers
 
 
-def _robust_line(x: NDArray[np.float64], z: NDArray[np.float64]) -> tuple[float, float] | None:
-    """``z = a + b x`` by least squares, refitted twice without the points beyond 2.5 MADs."""
+def _robust_line(x: NDArray[np.floating], z: NDArray[np.floating]) -> tuple[float, float] | None:
+    """``z = a + b x`` by least squares, refitted without the points beyond 2.5 MADs of the
+    first fit (at least 1 cm); None for fewer than three points or no spread in x."""
     ok = np.isfinite(x) & np.isfinite(z)
-    x, z = x[ok], z[ok]
-    if len(x) < 3 or np.ptp(x) < 1e-3:
+    xs = np.asarray(x[ok], dtype=np.float64)
+    zs = np.asarray(z[ok], dtype=np.float64)
+    if len(xs) < 3 or np.ptp(xs) < 1e-3:
         return None
-    for _ in range(2):
-        b, a = np.polyfit(x, z, 1)
-        res = z - (a + b * x)
-        mad = float(np.median(np.abs(res - np.median(res)))) * 1.4826
-        keep = np.abs(res) <= max(2.5 * mad, 0.01)
-        if keep.sum() < 3 or keep.all():
-            break
-        x, z = x[keep], z[keep]
-    return float(a), float(b)
+    a, b = _line(xs, zs)
+    res = zs - (a + b * xs)
+    mad = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+    keep = np.abs(res) <= max(2.5 * mad, 0.01)
+    if keep.sum() >= 3 and not keep.all() and np.ptp(xs[keep]) >= 1e-3:
+        a, b = _line(xs[keep], zs[keep])
+    return a, b
+
+
+def _line(x: NDArray[np.float64], z: NDArray[np.float64]) -> tuple[float, float]:
+    design = np.stack([np.ones_like(x), x], axis=1)
+    coef = np.linalg.lstsq(design, z, rcond=None)[0]
+    return float(coef[0]), float(coef[1])
