@@ -341,7 +341,7 @@ def _with_risers(enabled: bool) -> PlanesConfig:
 def test_risers_are_rendered_between_adjacent_levels() -> None:
     """A 15 cm step 2 m ahead, 4 mm noise at 1 m: tensor voting hands the riser's points to the
     treads; rendering the face where the two levels meet gives most of them back (measured:
-    riser pixels labelled vertical 0.00 -> 0.67, misclassification 0.064 -> 0.022)."""
+    riser pixels labelled vertical 0.00 -> 0.83, misclassification 0.064 -> 0.012)."""
     points, labels, up, K = stepped_cloud([2.0], [0.15], noise_at_1m=0.004, seed=1)
     riser = labels == LABEL_VERTICAL
     result = {}
@@ -350,8 +350,8 @@ def test_risers_are_rendered_between_adjacent_levels() -> None:
         result[enabled] = (misclassification(model.labels, labels, points)[0],
                            float(np.mean(model.labels[riser] == LABEL_VERTICAL)))
     assert result[False][1] < 0.1
-    assert result[True][1] > 0.5
-    assert result[True][0] < 0.6 * result[False][0]
+    assert result[True][1] > 0.7
+    assert result[True][0] < 0.3 * result[False][0]
 
 
 def test_no_riser_is_rendered_where_none_faces_the_walker() -> None:

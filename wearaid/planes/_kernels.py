@@ -419,17 +419,28 @@ def segment_stats(
 
 
 @_jit
-def column_extents(seg_img: NDArray[np.int32], n_seg: int) -> tuple[NDArray[np.int64],
-                                                                    NDArray[np.int64]]:
+def column_extents(seg_img: NDArray[np.int32], n_seg: int, min_run: int) -> tuple[
+    NDArray[np.int64], NDArray[np.int64]
+]:
     """(S, W) top (smallest row, H where absent) and bottom (largest row, -1) of each segment's
-    pixels in each image column."""
+    pixels in each image column, counting only runs of at least ``min_run`` rows (a stray
+    pixel of a segment far up or down its column does not move its extent)."""
     height, width = seg_img.shape
     top = np.full((n_seg, width), height, dtype=np.int64)
     bottom = np.full((n_seg, width), -1, dtype=np.int64)
-    for r in range(height):
-        for c in range(width):
+    for c in range(width):
+        run_seg, run = -1, 0
+        for r in range(height):
             s = seg_img[r, c]
-            if s >= 0:
-                top[s, c] = min(top[s, c], r)
-                bottom[s, c] = max(bottom[s, c], r)
+            run = run + 1 if s == run_seg else 1
+            run_seg = s
+            if s >= 0 and run == min_run and top[s, c] == height:
+                top[s, c] = r - min_run + 1
+        run_seg, run = -1, 0
+        for r in range(height - 1, -1, -1):
+            s = seg_img[r, c]
+            run = run + 1 if s == run_seg else 1
+            run_seg = s
+            if s >= 0 and run == min_run and bottom[s, c] == -1:
+                bottom[s, c] = r + min_run - 1
     return top, bottom

@@ -143,6 +143,9 @@ class RiserConfig:
     max_gap_px: float = param(24.0, help="rows (at 320 px width) between the upper level's "
                               "lowest pixel and the lower's highest, at most", unit="px",
                               min=1.0, max=1000.0)
+    min_run_px: int = param(3, help="a level's extent in a column counts only runs of this "
+                            "many rows (a stray pixel does not move it)", unit="px", min=1,
+                            max=100)
     margin_px: float = param(16.0, help="rows (at 320 px width) beyond that gap that the "
                              "rendering may relabel", unit="px", min=0.0, max=100.0)
 

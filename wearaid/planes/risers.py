@@ -33,7 +33,8 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class Riser:
-    """One rendered riser: ``z = offset_m + slope * x`` in the body frame, between heights."""
+    """One rendered riser: ``z = offset_m + slope * x`` in the body frame, between heights;
+    ``lower_id`` and ``upper_id`` are the clustering's plane ids of the two levels."""
 
     lower_id: int
     upper_id: int
@@ -47,19 +48,33 @@ class Riser:
 
 def render_risers(
     points: NDArray[np.float32], seg_img: NDArray[np.int32], planes: list[Plane],
-    labels: NDArray[np.uint8], rotation: NDArray[np.float64], camera_height_m: float,
-    cfg: RiserConfig,
+    seg_plane: NDArray[np.int64], labels: NDArray[np.uint8], rotation: NDArray[np.float64],
+    camera_height_m: float, cfg: RiserConfig,
 ) -> tuple[NDArray[np.uint8], list[Riser]]:
-    """The labels with the risers between adjacent levels rendered in, and those risers."""
+    """The labels with the risers between adjacent levels rendered in, and those risers.
+
+    A level is a horizontal plane of the clustering with all its segments (``seg_plane`` maps
+    each segment of ``seg_img`` to its plane): one tread cut in two by a smeared riser or an
+    obstacle is still one level. ``Riser.lower_id`` / ``upper_id`` are those plane ids.
+    """
     if not cfg.enabled or not np.isfinite(camera_height_m):
         return labels, []
     height, width = seg_img.shape
     scale = width / 320.0
-    level = [p for p in planes if p.cls == LABEL_HORIZONTAL and p.n_points >= cfg.min_level_points]
-    if len(level) < 2:
+    is_level = np.array([p.cls == LABEL_HORIZONTAL for p in planes], dtype=bool)
+    if not is_level.any():
         return labels, []
-    top, bottom = _kernels.column_extents(np.ascontiguousarray(seg_img, dtype=np.int32),
-                                          len(planes))
+    # Each level segment's plane, renumbered 0..G-1; the image of level groups (-1 elsewhere).
+    group_of_plane = {int(g): k for k, g in enumerate(np.unique(seg_plane[is_level]))}
+    seg_group = np.array([group_of_plane[int(seg_plane[i])] if is_level[i] else -1
+                          for i in range(len(planes))], dtype=np.int64)
+    n_groups = len(group_of_plane)
+    group_img = np.where(seg_img >= 0, seg_group[np.maximum(seg_img, 0)], -1).astype(np.int32)
+    sizes = np.bincount(group_img[group_img >= 0], minlength=n_groups)
+    levels = np.flatnonzero(sizes >= cfg.min_level_points)
+    if len(levels) < 2:
+        return labels, []
+    top, bottom = _kernels.column_extents(group_img, n_groups, cfg.min_run_px)
     # Body-frame coordinates of every pixel's point (NaN where unknown).
     rot = rotation.astype(np.float32)
     bx = points @ rot[0]
@@ -70,30 +85,28 @@ def render_risers(
     min_cols = round(cfg.min_columns * scale)
     # A level's height is the median of its points' (a centroid or a least-squares fit is
     # pulled toward the other level by the smeared riser points the level took).
-    level_height = {lv.id: float(np.nanmedian(by[seg_img == lv.id])) + camera_height_m
-                    for lv in level}
-    level_ids = np.array([lv.id for lv in level])
-    level_h = np.array([level_height[lv.id] for lv in level])
+    level_h = np.array([float(np.nanmedian(by[group_img == g])) + camera_height_m
+                        for g in levels])
+    plane_of_group = {k: g for g, k in group_of_plane.items()}
     out = labels.copy()
     risers: list[Riser] = []
-    for a in level:
-        for b in level:
-            rise = level_height[b.id] - level_height[a.id]
-            if not (cfg.min_rise_m <= rise <= cfg.max_rise_m):
+    for ia, a in enumerate(levels):
+        for ib, b in enumerate(levels):
+            h_a, h_b = float(level_h[ia]), float(level_h[ib])
+            if not (cfg.min_rise_m <= h_b - h_a <= cfg.max_rise_m):
                 continue
             # Columns where B's lowest pixel is just above A's highest.
-            gap = top[a.id] - bottom[b.id]
-            cols = np.flatnonzero((bottom[b.id] >= 0) & (top[a.id] < height) & (gap > 0)
+            gap = top[a] - bottom[b]
+            cols = np.flatnonzero((bottom[b] >= 0) & (top[a] < height) & (gap > 0)
                                   & (gap <= max_gap))
             if len(cols) < min_cols:
                 continue
-            lo_row, hi_row = bottom[b.id, cols], top[a.id, cols]
+            lo_row, hi_row = bottom[b, cols], top[a, cols]
             # Nothing level between them in those columns.
-            others = np.flatnonzero((level_ids != a.id) & (level_ids != b.id)
-                                    & (level_h > level_height[a.id] - 0.02)
-                                    & (level_h < level_height[b.id] + 0.02))
+            others = levels[(levels != a) & (levels != b) & (level_h > h_a - 0.02)
+                            & (level_h < h_b + 0.02)]
             if len(others):
-                o_top = top[level_ids[others]][:, cols]
+                o_top = top[others][:, cols]
                 between = np.any((o_top > lo_row) & (o_top < hi_row), axis=0)
                 cols, lo_row, hi_row = cols[~between], lo_row[~between], hi_row[~between]
                 if len(cols) < min_cols:
@@ -112,14 +125,13 @@ def render_risers(
             if fit is None:
                 continue
             offset, slope = fit
-            h_a, h_b = level_height[a.id], level_height[b.id]
             # Render: each ray against the face z = offset + slope x, in a band around the gap.
             win = (rows >= (lo_row - margin)[None, :]) & (rows <= (hi_row + margin)[None, :])
             with np.errstate(invalid="ignore", divide="ignore"):
                 t = offset / (dz - slope * dx)
                 y_hit = camera_height_m + t * dy  # the ray leaves the camera at cam_h
-            seg_c = seg_img[sub]
-            free = (seg_c == a.id) | (seg_c == b.id) | (seg_c < 0)
+            g_c = group_img[sub]
+            free = (g_c == a) | (g_c == b) | (seg_img[sub] < 0)
             ok = win & free & np.isfinite(y_hit) & (t > 0)
             riser = ok & (y_hit > h_a) & (y_hit < h_b)
             tread = ok & ~riser
@@ -127,8 +139,9 @@ def render_risers(
             block[riser] = LABEL_VERTICAL
             block[tread & (block != 0)] = LABEL_HORIZONTAL
             out[sub] = block
-            risers.append(Riser(a.id, b.id, float(offset), float(slope), h_a, h_b,
-                                len(cols), int(riser.sum())))
+            risers.append(Riser(int(plane_of_group[int(a)]), int(plane_of_group[int(b)]),
+                                float(offset), float(slope), h_a, h_b, len(cols),
+                                int(riser.sum())))
     return out, risers
 
 
