@@ -140,6 +140,26 @@ def test_a_flights_count_is_the_best_supported_and_not_a_partial_one() -> None:
             assert [h.steps for h in out] == [4], (i, z)
 
 
+def test_a_jump_to_the_next_tread_moves_a_track_not_its_velocity() -> None:
+    """Walking up to a flight at 1 m/s, its nearest edge seen twice one tread (0.3 m) further in
+    one frame: faster than anything moves, so the track keeps approaching when it coasts
+    (before, the jumps turned its velocity around and it drifted away from the flight)."""
+    cfg = TrackingConfig()
+    state = TrackerState()
+    t = 0.0
+    for i in range(10):
+        t = i / 15
+        state, out = update_tracks(state, [_obs(HazardType.STAIRS_UP, 3.0 - t)], t, cfg)
+    for k in (1, 2):
+        t += 1 / 15
+        state, out = update_tracks(state, [_obs(HazardType.STAIRS_UP, 3.0 - t + 0.3 * k)], t,
+                                   cfg)
+    before = out[0].distance_m
+    state, out = update_tracks(state, [], t + 0.5, cfg)
+    assert len(out) == 1
+    assert before - out[0].distance_m > 0.3  # still closing at about 1 m/s
+
+
 def test_tracker_keeps_one_id_through_a_missed_frame_and_a_type_change() -> None:
     cfg = TrackingConfig()
     state = TrackerState()

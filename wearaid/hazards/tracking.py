@@ -183,8 +183,11 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         # Velocity from the raw detection against the track's position at its last sighting.
         raw_vx = (ob.x_m - (track.x_m - track.vx_mps * (t_s - track.last_seen_s))) / dt
         raw_vz = (ob.z_m - (track.z_m - track.vz_mps * (t_s - track.last_seen_s))) / dt
-        vx += cfg.velocity_gain * (raw_vx - vx)
-        vz += cfg.velocity_gain * (raw_vz - vz)
+        # A jump faster than anything can move is another edge of the hazard (a flight's next
+        # tread) or noise, not motion: it moves the position, not the velocity.
+        if math.hypot(raw_vx, raw_vz) <= cfg.max_speed_mps:
+            vx += cfg.velocity_gain * (raw_vx - vx)
+            vz += cfg.velocity_gain * (raw_vz - vz)
         speed = math.hypot(vx, vz)
         if speed > cfg.max_speed_mps:
             vx, vz = vx * cfg.max_speed_mps / speed, vz * cfg.max_speed_mps / speed
