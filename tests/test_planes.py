@@ -361,3 +361,22 @@ def test_no_riser_is_rendered_where_none_faces_the_walker() -> None:
         with_r = detect_planes(points, _with_risers(True), up, K=K)
         without = detect_planes(points, _with_risers(False), up, K=K)
         assert np.array_equal(with_r.labels, without.labels)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "t_s", "truth_m"),
+    # the frames where the scenario's step is 2.0 m ahead
+    [("step_up", 4.0, 0.17), ("curb_up", 3.5, 0.15), ("step_down", 3.8, -0.18),
+     ("curb_down", 3.5, -0.15)],
+)
+def test_step_heights_2m_ahead_are_within_1cm(scenario: str, t_s: float, truth_m: float) -> None:
+    """Issue 3's height criterion, through our own depth stage. Before a step up the ground's
+    band in front of the riser is left out of the up fit (its smeared foot had tilted up and put
+    the upper level 3 cm low: 0.138 m for step_up's 0.17)."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    frame = next(scenario_frames([scenario], CONFIG, [t_s], seed=0))
+    model, _ = run_method(frame, CONFIG, "tensor_voting")
+    heights = [p.height_m for p in model.planes if p.cls == HORIZONTAL and p.n_points > 5000]
+    assert any(abs(h) < 0.01 for h in heights), heights
+    assert any(abs(h - truth_m) <= 0.01 for h in heights), heights

@@ -72,6 +72,12 @@ class ClusterConfig:
     )
     up_min_plane_points: int = param(2000, help="a level plane needs this many points to "
                                      "correct the up vector", min=10, max=10000000)
+    up_step_band_m: float = param(0.4, help="before a step up, the ground's band this deep "
+                                  "(camera z) in front of the step is left out of the up fit",
+                                  unit="m", min=0.0, max=5.0)
+    step_rise_m: tuple[float, float] = param(
+        (0.04, 0.3), help="rise of a level over the ground that makes it a step up, for the up fit",
+        unit="m", min=0.0, max=2.0)
     up_near_range_m: float = param(3.0, help="the ground is fitted out to this depth to refine "
                                    "the up vector", unit="m", min=0.5, max=20.0)
     up_fit_points: int = param(6000, help="about this many of the near ground's points are "

@@ -450,12 +450,55 @@ def _refined_up(
     mask = near & (point_plane == ground)
     if mask.sum() < cfg.up_min_plane_points:
         return up
+    mask = _before_step_up(points, point_plane, plane_normals, up, ground, mask, cfg)
     # Some thousands of the near ground's points fix its plane: stride down to about that.
     idx = np.flatnonzero(mask)
     p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
     return _level_as_up(abc, up, cfg)
+
+
+def _before_step_up(
+    points: NDArray[np.float32], point_plane: NDArray[np.int32],
+    plane_normals: NDArray[np.float64], up: NDArray[np.float64], ground: int,
+    mask: NDArray[np.bool_], cfg: ClusterConfig,
+) -> NDArray[np.bool_]:
+    """The ground's points for the up fit, without those near a step up beyond it.
+
+    Where a level a step above the ground begins just beyond the ground's far edge, stereo
+    smears the riser's foot into the ground: those points, the farthest, tilt the ground's fit
+    by most (0.74° on an analytic 15 cm step 2 m ahead, with a perfect IMU up). A step down
+    has no such foot: its edge, the ground's leverage, is kept.
+    """
+    cos = plane_normals @ up
+    level = np.flatnonzero(np.abs(cos) >= np.cos(np.radians(2 * cfg.up_correction_max_deg)))
+    if len(level) < 2:
+        return mask
+    # A few thousand points of each plane are plenty for its medians: stride the image.
+    idx = np.flatnonzero(point_plane.reshape(-1) >= 0)
+    idx = idx[:: max(1, len(idx) // (4 * cfg.up_fit_points))]
+    pid_of = point_plane.reshape(-1)[idx]
+    pts = points.reshape(-1, 3)[idx]
+    height = pts @ up.astype(np.float32)
+    on_ground = pid_of == ground
+    if on_ground.sum() < 10:
+        return mask
+    g_far = float(np.percentile(pts[on_ground, 2], 95))
+    g_h = float(np.median(height[on_ground]))
+    nearest_step = np.inf
+    for pid in level:
+        sel = pid_of == pid
+        if pid == ground or sel.sum() < 10:
+            continue
+        rise = float(np.median(height[sel])) - g_h
+        z_near = float(np.percentile(pts[sel, 2], 5))
+        if cfg.step_rise_m[0] <= rise <= cfg.step_rise_m[1] and abs(z_near - g_far) <= 0.5:
+            nearest_step = min(nearest_step, z_near)
+    if not np.isfinite(nearest_step):
+        return mask
+    trimmed = mask & (points[..., 2] <= nearest_step - cfg.up_step_band_m)
+    return trimmed if trimmed.sum() >= cfg.up_min_plane_points else mask
 
 
 def _upright(clusters: _VoxelClusters) -> NDArray[np.bool_]:
