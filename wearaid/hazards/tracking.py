@@ -50,11 +50,16 @@ class Track:
     last_update_s: float
     hit_frames: tuple[int, ...]
     types: tuple[HazardType, ...]
-    steps: int | None = None
     riser_m: float | None = None
     tread_m: float | None = None
     confirmed: bool = False
     step_counts: tuple[int, ...] = ()  # the last complete step counts seen (count_window)
+
+    @property
+    def steps(self) -> int | None:
+        """The flight's step count: the best supported of ``step_counts``; None without one (a
+        partial count, the first steps leaving the view, is no count)."""
+        return _commonest(self.step_counts)
 
     @property
     def type(self) -> HazardType:
@@ -126,8 +131,7 @@ def update_tracks(
             id=next_id, family=FAMILY[ob.type], x_m=ob.x_m, z_m=ob.z_m, vx_mps=0.0,
             vz_mps=0.0, height_m=ob.height_m, extent_m=ob.extent_m, confidence=ob.confidence,
             first_seen_s=t_s, last_seen_s=t_s, last_update_s=t_s, hit_frames=(frame,),
-            types=(ob.type,), steps=ob.steps if ob.count_complete else None,
-            riser_m=ob.riser_m, tread_m=ob.tread_m,
+            types=(ob.type,), riser_m=ob.riser_m, tread_m=ob.tread_m,
             step_counts=(ob.steps,) if ob.steps and ob.count_complete else (),
             confirmed=(config.confirm_hits_fall if FAMILY[ob.type] == "down"
                        else config.confirm_hits) <= 1,
@@ -166,7 +170,6 @@ def _merge_duplicates(tracks: list[Track], config: TrackingConfig) -> list[Track
             last_seen_s=max(o.last_seen_s, tr.last_seen_s), confirmed=o.confirmed or tr.confirmed,
             hit_frames=tuple(sorted(set(o.hit_frames) | set(tr.hit_frames))),
             types=(*o.types, *tr.types)[-20:],
-            steps=_commonest((*o.step_counts, *tr.step_counts)[-config.count_window:]),
             step_counts=(*o.step_counts, *tr.step_counts)[-config.count_window:],
             confidence=max(o.confidence, tr.confidence), height_m=newer.height_m,
         )
@@ -197,15 +200,12 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
     counts = track.step_counts
     if ob.steps and ob.count_complete:
         counts = (*counts, ob.steps)[-cfg.count_window:]
-    # A partial count (the first steps leaving the view) is no count: none is reported until
-    # a complete one comes, and a complete one is kept.
-    steps = _commonest(counts)
     return replace(
         track, x_m=x, z_m=z, vx_mps=vx, vz_mps=vz,
         height_m=track.height_m + g * (ob.height_m - track.height_m),
         extent_m=max(track.extent_m * 0.9, ob.extent_m),
         confidence=min(1.0, track.confidence + 0.3 * ob.confidence),
-        last_seen_s=t_s, hit_frames=hits, types=(*track.types[-19:], ob.type), steps=steps,
+        last_seen_s=t_s, hit_frames=hits, types=(*track.types[-19:], ob.type),
         riser_m=ob.riser_m if ob.riser_m is not None else track.riser_m,
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
         step_counts=counts,

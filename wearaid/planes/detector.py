@@ -703,8 +703,8 @@ def detect_planes(
                     tilt_deg=float(s_tilt[i]),
                 )
             )
-        labels, _ = render_risers(points, seg_img, planes, seg_plane, labels, rotation,
-                                  ref_height, config.risers)
+        labels = render_risers(points, seg_img, planes, seg_plane, labels, rotation,
+                               ref_height, config.risers)
     t3 = time.perf_counter()
     return PlanarModel(
         planes=planes,

@@ -17,7 +17,6 @@ label no longer depends on where along the ray stereo put the point.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,65 +30,44 @@ if TYPE_CHECKING:
     from wearaid.planes.detector import Plane
 
 
-@dataclass(frozen=True)
-class Riser:
-    """One rendered riser: ``z = offset_m + slope * x`` in the body frame, between heights;
-    ``lower_id`` and ``upper_id`` are the clustering's plane ids of the two levels."""
-
-    lower_id: int
-    upper_id: int
-    offset_m: float
-    slope: float
-    bottom_m: float
-    top_m: float
-    columns: int
-    pixels: int
-
-
 def render_risers(
     points: NDArray[np.float32], seg_img: NDArray[np.int32], planes: list[Plane],
     seg_plane: NDArray[np.int64], labels: NDArray[np.uint8], rotation: NDArray[np.float64],
     camera_height_m: float, cfg: RiserConfig,
-) -> tuple[NDArray[np.uint8], list[Riser]]:
-    """The labels with the risers between adjacent levels rendered in, and those risers.
+) -> NDArray[np.uint8]:
+    """The labels with the risers between adjacent levels rendered in.
 
     A level is a horizontal plane of the clustering with all its segments (``seg_plane`` maps
     each segment of ``seg_img`` to its plane): one tread cut in two by a smeared riser or an
-    obstacle is still one level. ``Riser.lower_id`` / ``upper_id`` are those plane ids.
+    obstacle is still one level.
     """
     if not cfg.enabled or not np.isfinite(camera_height_m):
-        return labels, []
+        return labels
     height, width = seg_img.shape
     scale = width / 320.0
     is_level = np.array([p.cls == LABEL_HORIZONTAL for p in planes], dtype=bool)
     if not is_level.any():
-        return labels, []
+        return labels
     # Each level segment's plane, renumbered 0..G-1; the image of level groups (-1 elsewhere).
-    group_of_plane = {int(g): k for k, g in enumerate(np.unique(seg_plane[is_level]))}
-    seg_group = np.array([group_of_plane[int(seg_plane[i])] if is_level[i] else -1
-                          for i in range(len(planes))], dtype=np.int64)
-    n_groups = len(group_of_plane)
+    level_planes = np.unique(seg_plane[is_level])
+    seg_group = np.where(is_level, np.searchsorted(level_planes, seg_plane), -1)
     group_img = np.where(seg_img >= 0, seg_group[np.maximum(seg_img, 0)], -1).astype(np.int32)
-    sizes = np.bincount(group_img[group_img >= 0], minlength=n_groups)
+    sizes = np.bincount(group_img[group_img >= 0], minlength=len(level_planes))
     levels = np.flatnonzero(sizes >= cfg.min_level_points)
     if len(levels) < 2:
-        return labels, []
-    top, bottom = _kernels.column_extents(group_img, n_groups, cfg.min_run_px)
-    # Body-frame coordinates of every pixel's point (NaN where unknown).
+        return labels
+    top, bottom = _kernels.column_extents(group_img, len(level_planes), cfg.min_run_px)
     rot = rotation.astype(np.float32)
-    bx = points @ rot[0]
-    by = points @ rot[1]
-    bz = points @ rot[2]
+    # A level's height is the median of its points' (a centroid or a least-squares fit is
+    # pulled toward the other level by the smeared riser points the level took).
+    in_group = group_img >= 0
+    group_of, heights = group_img[in_group], points[in_group] @ rot[1]
+    level_h = np.array([float(np.nanmedian(heights[group_of == g])) + camera_height_m
+                        for g in levels])
     max_gap = cfg.max_gap_px * scale
     margin = round(cfg.margin_px * scale)
     min_cols = round(cfg.min_columns * scale)
-    # A level's height is the median of its points' (a centroid or a least-squares fit is
-    # pulled toward the other level by the smeared riser points the level took).
-    level_h = np.array([float(np.nanmedian(by[group_img == g])) + camera_height_m
-                        for g in levels])
-    plane_of_group = {k: g for g, k in group_of_plane.items()}
     out = labels.copy()
-    risers: list[Riser] = []
     for ia, a in enumerate(levels):
         for ib, b in enumerate(levels):
             h_a, h_b = float(level_h[ia]), float(level_h[ib])
@@ -111,12 +89,14 @@ def render_risers(
                 cols, lo_row, hi_row = cols[~between], lo_row[~between], hi_row[~between]
                 if len(cols) < min_cols:
                     continue
-            # Work on the rows around the gaps only: the window the rendering may relabel.
+            # Work on the rows around the gaps only: the window the rendering may relabel,
+            # in body-frame coordinates (NaN where unknown).
             r_lo = max(int(lo_row.min()) - margin, 0)
             r_hi = min(int(hi_row.max()) + margin, height - 1) + 1
             rows = np.arange(r_lo, r_hi)[:, None]
             sub = (slice(r_lo, r_hi), cols)
-            dx, dy, dz = bx[sub], by[sub], bz[sub]
+            window = points[sub]
+            dx, dy, dz = window @ rot[0], window @ rot[1], window @ rot[2]
             band = (rows >= lo_row[None, :]) & (rows <= hi_row[None, :])
             known = band & np.isfinite(dz)
             if int(known.any(axis=0).sum()) < min_cols:
@@ -139,10 +119,7 @@ def render_risers(
             block[riser] = LABEL_VERTICAL
             block[tread & (block != 0)] = LABEL_HORIZONTAL
             out[sub] = block
-            risers.append(Riser(int(plane_of_group[int(a)]), int(plane_of_group[int(b)]),
-                                float(offset), float(slope), h_a, h_b, len(cols),
-                                int(riser.sum())))
-    return out, risers
+    return out
 
 
 def _robust_line(x: NDArray[np.floating], z: NDArray[np.floating]) -> tuple[float, float] | None:
