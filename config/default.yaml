@@ -71,7 +71,8 @@ planes:
     ransac_inlier_m: 0.015, seed: 0}
   tensor_voting: {sigma_cells: 3.0, sigma_min_m: 0.05, reach_sigmas: 2.0, max_neighbours: 24, curvature_weight: 1.7,
     passes: 2, self_weight: 1.0, confident_residual_m: 0.002, confident_self_weight: 10.0, outlier_saliency: 0.1}
-  clustering: {up_correction_max_deg: 6.0, up_min_plane_points: 2000, up_step_band_m: 0.4, step_rise_m: [0.04, 0.3], up_near_range_m: 3.0, up_fit_points: 6000, up_recluster_deg: 1.0,
+  clustering: {up_correction_max_deg: 6.0, up_min_plane_points: 2000, up_step_band_m: 0.4, step_rise_m: [0.04, 0.3], up_near_range_m: 3.0,
+    up_min_span_m: 0.6, up_strip_correction_max_deg: 1.0, up_fit_points: 6000, up_recluster_deg: 1.0,
     candidates: 5, angle_bin_deg: 1.0, horizontal_max_deg: 20.0, vertical_min_deg: 70.0, tilted_min_share: 0.5,
     azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.04,
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
@@ -98,6 +99,7 @@ hazards:
     step_max_m: 0.4
     riser_max_m: 0.25
     riser_tolerance_m: 0.04
+    unseen_risers_max: 2
     tread_min_m: 0.18
     tread_max_m: 0.6
     stairs_min_width_m: 0.8
@@ -105,6 +107,7 @@ hazards:
     - 20.0
     - 50.0
     count_min_distance_m: 1.5
+    count_ground_m: 0.3
     stairs_min_correlation: 0.6
     edge_bin_m: 0.1
     obstacle_min_height_m: 0.15

@@ -78,6 +78,63 @@ def test_one_odd_tread_in_four_keeps_a_flight_regular() -> None:
                                rules)
 
 
+def test_a_misplaced_edge_is_one_odd_tread_not_two() -> None:
+    from wearaid.hazards.rules import _regular_flight
+
+    rules = CONFIG.hazards.rules
+    rises = np.array([0.13, 0.15, 0.16, 0.14, 0.17, 0.14])  # stairs_up_6 at 1.53 m, measured
+    # The fifth level's edge traced 25 cm early: its tread reads short, the next one long.
+    assert _regular_flight(rises, np.array([0.33, 0.39, 0.26, 0.10, 0.62]), rules)
+    # Two odd treads apart are two odd links: too many for six levels.
+    assert not _regular_flight(rises, np.array([0.33, 0.10, 0.33, 0.62, 0.33]), rules)
+
+
+def _level(rise_m: float, z_near: float) -> Any:
+    from wearaid.hazards.rules import _Level
+
+    return _Level(seg=0, rise_m=rise_m, z_near=z_near, z_far=z_near + 0.25, count=500,
+                  edge_rise_m=rise_m)
+
+
+def test_a_link_of_two_risers_counts_the_tread_that_went_unseen() -> None:
+    from wearaid.hazards.rules import _chain
+
+    rules = CONFIG.hazards.rules
+    # Six 15 cm risers; the fourth tread smeared into the fifth, the top one reads low.
+    levels = [_level(0.15, 2.0), _level(0.31, 2.33), _level(0.44, 2.66), _level(0.74, 3.32),
+              _level(0.86, 3.65)]
+    chain, risers = _chain(levels, True, rules)
+    assert [lv.rise_m for lv in chain] == [0.15, 0.31, 0.44, 0.74, 0.86]
+    assert risers == [1, 1, 1, 2, 1]
+    # A link that is no whole number of risers ends the flight.
+    chain, risers = _chain([*levels[:3], _level(0.81, 3.32)], True, rules)
+    assert risers == [1, 1, 1]
+    # The same holds downwards, from the first fall.
+    down = [_level(-0.19, 2.0), _level(-0.57, 2.56)]
+    chain, risers = _chain(down, False, rules)
+    assert risers == [1, 2]
+
+
+def test_a_stair_flight_with_a_tread_unseen_is_counted_whole() -> None:
+    from wearaid.hazards.rules import _chain, _count_complete, _regular_flight
+
+    rules = CONFIG.hazards.rules
+    levels = [_level(0.15, 2.0), _level(0.31, 2.33), _level(0.44, 2.66), _level(0.74, 3.32),
+              _level(0.86, 3.65)]
+    chain, risers = _chain(levels, True, rules)
+    k = np.array(risers, float)
+    rises = np.diff([0.0] + [lv.rise_m for lv in chain]) / k
+    treads = np.diff([lv.z_near for lv in chain]) / k[1:]
+    assert _regular_flight(rises, treads, rules)
+    assert int(k.sum()) == 6
+    # A flight down is counted while the ground is seen before its edge, at any distance.
+    ground_z = np.linspace(1.0, 1.4, 200)  # 40 cm of ground before the edge
+    assert _count_complete(False, 0.0, 1.4, ground_z, rules)
+    assert not _count_complete(False, 0.0, 1.4, ground_z[-20:], rules)
+    assert not _count_complete(True, 0.0, 1.4, ground_z, rules)  # up: too near
+    assert _count_complete(True, 0.0, 2.0, ground_z, rules)
+
+
 def test_an_edge_with_nothing_beyond_is_a_drop_off() -> None:
     # The level 2 m below first shows beyond 6 m: within range, nothing is seen past the edge.
     points, _, up, K = stepped_cloud([3.0], [-2.0], noise_at_1m=0.003, seed=4)

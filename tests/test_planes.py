@@ -233,6 +233,33 @@ def test_noisy_imu_up_is_corrected_by_the_ground() -> None:
     assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.5
 
 
+def test_a_strip_of_ground_corrects_the_imu_up_only_within_an_imus_error() -> None:
+    # Right in front of a flight, the near levels are strips 30 cm deep (the ground 20 cm of
+    # it): stereo's smear at their edges tilts them by degrees, so they may not move the IMU's
+    # up further than an IMU's own error (up_strip_correction_max_deg), however many passes the
+    # clustering makes, and the strip with a step up beyond it is no ground to refine up on.
+    edges = [1.3, 1.6, 1.9, 2.2, 2.5]
+    heights = [0.15, 0.30, 0.45, 0.60, 0.75]
+
+    def tilt(rad: float) -> NDArray[np.float64]:
+        c, s = math.cos(rad), math.sin(rad)
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+    cfg = CONFIG.planes.clustering
+    assert 0.6 < cfg.up_strip_correction_max_deg < 3.4 < cfg.up_correction_max_deg
+    points, _, up, K = stepped_cloud(edges, heights, noise_at_1m=0.002, seed=8)
+    imu = tilt(0.06) @ up  # 3.4 degrees off: more than the strip may correct
+    model = detect_planes(points, CONFIG.planes, imu, K=K)
+    assert _angle_deg(model.up[None, :], imu[None, :])[0] < 1e-6
+    imu = tilt(0.01) @ up  # 0.6 degrees off: within it, the strip refines the IMU
+    model = detect_planes(points, CONFIG.planes, imu, K=K)
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
+    # The larger error with a ground 2 m deep before the flight is corrected.
+    points, _, up, K = stepped_cloud([e + 2.0 for e in edges], heights, noise_at_1m=0.002, seed=8)
+    model = detect_planes(points, CONFIG.planes, tilt(0.06) @ up, K=K)
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
+
+
 def test_misclassification_counts_unassigned_points() -> None:
     truth = np.array([[LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_HORIZONTAL, 0]], dtype=np.uint8)
     predicted = np.array([[LABEL_HORIZONTAL, 0, LABEL_VERTICAL, LABEL_VERTICAL]], dtype=np.uint8)

@@ -50,6 +50,10 @@ class RuleConfig:
                                min=0.05, max=0.5)
     riser_tolerance_m: float = param(0.04, help="risers of one flight differ by at most this",
                                      unit="m", min=0.005, max=0.2)
+    unseen_risers_max: int = param(2, help="a link between two levels of a flight may climb "
+                                   "this many risers more than one, whose treads went unseen "
+                                   "(it must be that many risers high, within the tolerance)",
+                                   min=0, max=5)
     tread_min_m: float = param(0.18, help="shortest tread of a flight", unit="m", min=0.05,
                                max=1.0)
     tread_max_m: float = param(0.60, help="longest tread of a flight (a longer one ends it)",
@@ -64,6 +68,9 @@ class RuleConfig:
         1.5, help="a flight's step count is trusted only while its first riser is at least "
         "this far (nearer, its first steps leave the eyepiece's view and the ground tracking "
         "may take a tread for the ground: the count is partial)", unit="m", min=0.0, max=10.0)
+    count_ground_m: float = param(
+        0.3, help="a flight down is counted only while the ground is seen this far before its "
+        "edge (its first tread, just beyond, is then in view)", unit="m", min=0.0, max=5.0)
     stairs_min_correlation: float = param(
         0.6, help="an unresolved flight's height climbs with distance at least this steadily "
         "(correlation of height with distance)", min=0.0, max=1.0,

@@ -100,45 +100,81 @@ def _nearest_on_edge(
     return float(bx[i]), float(bz[i]), float(np.ptp(bx)) if len(bx) > 1 else 0.0
 
 
-def _chain(levels: list[_Level], upward: bool, cfg: RuleConfig) -> list[_Level]:
-    """Levels reached from the ground one riser at a time, nearest first.
+def _chain(
+    levels: list[_Level], upward: bool, cfg: RuleConfig
+) -> tuple[list[_Level], list[int]]:
+    """Levels reached from the ground one riser at a time, nearest first, and how many risers
+    each link climbs.
 
     The first link is judged by the level's rise at its own edge (so a ramp's landing is no
-    step), the next ones by the difference of the levels' heights.
+    step), the next ones by the difference of the levels' heights. A flight's risers are alike
+    (building codes allow about a centimetre between them): a link about ``k`` times the risers
+    so far is ``k`` risers whose treads went unseen (smeared into one level, or hidden behind a
+    nosing), up to ``unseen_risers_max`` more than one, not the end of the flight.
     """
     sign = 1.0 if upward else -1.0
     cands = sorted((lv for lv in levels if sign * lv.edge_rise_m >= cfg.step_min_m),
                    key=lambda lv: lv.z_near)
     chain: list[_Level] = []
+    risers: list[int] = []
+    per_riser: list[float] = []
     current_rise, current_z = 0.0, -np.inf
     for lv in cands:
         step = sign * (lv.rise_m - current_rise) if chain else sign * lv.edge_rise_m
         limit = cfg.riser_max_m if chain else cfg.step_max_m
         if lv.z_near < current_z - 0.05:
             continue
-        if cfg.step_min_m <= step <= limit:
+        k = _risers_in(step, float(np.median(per_riser)), cfg) if chain else 0
+        if k == 0 and cfg.step_min_m <= step <= limit:
+            k = 1
+        if k:
             chain.append(lv)
+            risers.append(k)
+            per_riser.append(step / k)
             current_rise, current_z = lv.rise_m, lv.z_near
         elif not chain and step > cfg.step_max_m:
             chain.append(lv)  # a fall (or rise) beyond a step: reported as such
+            risers.append(1)
             break
-    return chain
+    return chain, risers
+
+
+def _risers_in(step: float, riser: float, cfg: RuleConfig) -> int:
+    """How many risers of height ``riser`` a link of ``step`` climbs when that is two or more
+    (within the flight's tolerance); 0 otherwise."""
+    if riser < cfg.step_min_m:
+        return 0
+    k = round(step / riser)
+    if 2 <= k <= 1 + cfg.unseen_risers_max and abs(step - k * riser) <= cfg.riser_tolerance_m:
+        return k
+    return 0
 
 
 def _regular_flight(
     rises: NDArray[np.float64], treads: NDArray[np.float64], cfg: RuleConfig
 ) -> bool:
-    """Risers alike and treads of a stair's depth, one odd link in four allowed.
+    """Risers alike and treads of a stair's depth, one odd link in four allowed (per riser: a
+    link over unseen treads is divided by its risers before it is judged).
 
     A level's near edge is traced from its nearest points, which block matching smears by a
-    few centimetres: one short or long tread must not turn a flight of six into "a step".
+    few centimetres and more: one short or long tread must not turn a flight of six into "a
+    step". One misplaced edge makes the tread before it short and the one after it long (or the
+    other way round): such a pair, whose mean is a tread, is one odd edge, not two odd links.
     """
     if not np.all(np.abs(rises) <= cfg.riser_max_m):
         return False
     alike = np.abs(np.abs(rises) - np.median(np.abs(rises))) <= cfg.riser_tolerance_m
     deep = (treads >= cfg.tread_min_m) & (treads <= cfg.tread_max_m)
+    odd_treads, i = 0, 0
+    while i < len(treads):
+        if not deep[i]:
+            odd_treads += 1
+            if (i + 1 < len(treads) and not deep[i + 1]
+                    and cfg.tread_min_m <= (treads[i] + treads[i + 1]) / 2 <= cfg.tread_max_m):
+                i += 1  # one misplaced edge between two treads
+        i += 1
     allowed = len(rises) // 4  # odd links tolerated: none in a flight of up to three
-    return bool((~alike).sum() <= allowed and (~deep).sum() <= allowed
+    return bool((~alike).sum() <= allowed and odd_treads <= allowed
                 and cfg.tread_min_m <= float(np.median(treads)) <= cfg.tread_max_m)
 
 
@@ -260,7 +296,7 @@ def detect_hazards(
 
     # ---- steps and stairs, up then down
     for upward in (True, False):
-        chain = _chain(others, upward, cfg)
+        chain, risers = _chain(others, upward, cfg)
         if not chain:
             continue
         first = chain[0]
@@ -273,10 +309,13 @@ def detect_hazards(
             ex, ez, width = _nearest_on_edge(x[m], z[m], far=False, cfg=cfg)
         else:
             ex, ez, width = _nearest_on_edge(x[g_mask], z[g_mask], far=True, cfg=cfg)
+        k = np.array(risers, np.float64)
         rises = np.diff([0.0] + [lv.rise_m for lv in chain])
         rises[0] = first.edge_rise_m
-        treads = np.diff([lv.z_near for lv in chain])
+        rises /= k
+        treads = np.diff([lv.z_near for lv in chain]) / k[1:]
         conf = float(np.clip(first.count / 1500.0, 0.2, 1.0))
+        steps = int(k.sum())
         regular = len(chain) >= 2 and _regular_flight(rises, treads, cfg)
         if abs(first.edge_rise_m) > cfg.step_max_m:
             if not upward:
@@ -286,10 +325,10 @@ def detect_hazards(
         if regular:
             kind = HazardType.STAIRS_UP if upward else HazardType.STAIRS_DOWN
             observations.append(Observation(
-                kind, ex, ez, float(chain[-1].rise_m), width, conf, steps=len(chain),
+                kind, ex, ez, float(chain[-1].rise_m), width, conf, steps=steps,
                 # Medians: one link (the first, where the ground meets it) may be off.
                 riser_m=float(np.median(np.abs(rises))), tread_m=float(np.median(treads)),
-                count_complete=float(np.hypot(ex, ez)) >= cfg.count_min_distance_m,
+                count_complete=_count_complete(upward, ex, ez, z[g_mask], cfg),
             ))
         else:
             kind = HazardType.STEP_UP if upward else HazardType.STEP_DOWN
@@ -312,6 +351,22 @@ def detect_hazards(
     observations += _obstacles(x, y - ground_y, z, seg, label, corridor, level_ok, step_zones,
                                cfg)
     return observations, new_ground
+
+
+def _count_complete(
+    upward: bool, ex: float, ez: float, ground_z: NDArray[np.float64], cfg: RuleConfig
+) -> bool:
+    """Whether a flight is seen whole enough to be counted.
+
+    Up, its first steps leave the eyepiece's view as the walker nears them (and the ground
+    tracking may take a tread for the ground): trusted from ``count_min_distance_m``. Down, the
+    treads show over each nosing more fully the nearer the walker is, and the first one, just
+    beyond the ground's edge, is in view while the ground is seen for ``count_ground_m``
+    before that edge.
+    """
+    if upward:
+        return float(np.hypot(ex, ez)) >= cfg.count_min_distance_m
+    return bool(len(ground_z)) and float(np.percentile(ground_z, 2)) <= ez - cfg.count_ground_m
 
 
 def _obstacles_only(

@@ -389,20 +389,22 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
 
 
 def _level_as_up(
-    abc: NDArray[np.float64], up: NDArray[np.float64], cfg: ClusterConfig
+    abc: NDArray[np.float64], up: NDArray[np.float64], anchor: NDArray[np.float64],
+    max_deg: float,
 ) -> NDArray[np.float64]:
     """The normal of a fitted level (inverse-depth plane ``abc``) as the new up, unless it is
-    further than the allowed correction from ``up``."""
+    further than ``max_deg`` from ``anchor``, the frame's first up (the IMU's or the estimated
+    one: bounding each pass's correction alone would let the passes add up)."""
     normal, _ = plane_from_abc(abc[None, :])
     fitted = normal[0] * np.sign(normal[0] @ up)
-    if fitted @ up < np.cos(np.radians(cfg.up_correction_max_deg)):
+    if fitted @ anchor < np.cos(np.radians(max_deg)):
         return up
     return np.asarray(fitted, dtype=np.float64)
 
 
 def _near_ground_up(
     fits: VoxelFits, normals: NDArray[np.float64], usable: NDArray[np.bool_],
-    up: NDArray[np.float64], cfg: ClusterConfig,
+    up: NDArray[np.float64], anchor: NDArray[np.float64], cfg: ClusterConfig,
 ) -> NDArray[np.float64]:
     """A first correction of ``up`` from the near, nearly level voxels at the commonest height.
 
@@ -422,12 +424,28 @@ def _near_ground_up(
     if fits.counts[ground].sum() < cfg.up_min_plane_points:
         return up
     abc, ok = solve_sums(fits.sums[ground].sum(axis=0, keepdims=True))
-    return _level_as_up(abc[0], up, cfg) if ok[0] else up
+    # A level reaching less than up_min_span_m in depth (in front of a flight, a tread's strip
+    # between two risers) has little leverage on pitch, and those risers' smear tilts it: it may
+    # correct up only within an IMU's own error. (The refinement after clustering leaves a
+    # riser's foot out instead; these voxels are not yet grouped into planes.)
+    max_deg = cfg.up_correction_max_deg
+    if _span(fits.centroids[ground, 2]) < cfg.up_min_span_m:
+        max_deg = min(max_deg, cfg.up_strip_correction_max_deg)
+    return _level_as_up(abc[0], up, anchor, max_deg) if ok[0] else up
+
+
+def _span(depth: NDArray[np.floating]) -> float:
+    """How far a level reaches in depth: 5th to 95th percentile (0 when empty)."""
+    if not len(depth):
+        return 0.0
+    lo, hi = np.percentile(depth, [5, 95])
+    return float(hi - lo)
 
 
 def _refined_up(
-    up: NDArray[np.float64], points: NDArray[np.float32], point_plane: NDArray[np.int32],
-    plane_normals: NDArray[np.float64], plane_counts: NDArray[np.int64], cfg: ClusterConfig,
+    up: NDArray[np.float64], anchor: NDArray[np.float64], points: NDArray[np.float32],
+    point_plane: NDArray[np.int32], plane_normals: NDArray[np.float64],
+    plane_counts: NDArray[np.int64], cfg: ClusterConfig,
 ) -> NDArray[np.float64]:
     """Up from the ground's global fit near the walker (ground-plane refinement).
 
@@ -450,13 +468,19 @@ def _refined_up(
     mask = near & (point_plane == ground)
     if mask.sum() < cfg.up_min_plane_points:
         return up
-    mask = _before_step_up(points, point_plane, plane_normals, up, ground, mask, cfg)
+    trimmed = _before_step_up(points, point_plane, plane_normals, up, ground, mask, cfg)
+    if trimmed.sum() >= cfg.up_min_plane_points:
+        mask = trimmed
+    elif _span(points[..., 2][mask]) < cfg.up_min_span_m:
+        # A strip whose far part is a riser's foot (a tread between two risers): no plane to
+        # refine on (the voxels' first correction, bounded for strips, stands).
+        return up
     # Some thousands of the near ground's points fix its plane: stride down to about that.
     idx = np.flatnonzero(mask)
     p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
-    return _level_as_up(abc, up, cfg)
+    return _level_as_up(abc, up, anchor, cfg.up_correction_max_deg)
 
 
 def _before_step_up(
@@ -472,7 +496,8 @@ def _before_step_up(
     has no such foot: its edge, the ground's leverage, is kept.
     """
     cos = plane_normals @ up
-    level = np.flatnonzero(np.abs(cos) >= np.cos(np.radians(2 * cfg.up_correction_max_deg)))
+    # the class's bound, not the correction's: a tread 2 m ahead fits 10-20° off a 1° wrong up
+    level = np.flatnonzero(np.abs(cos) >= np.cos(np.radians(cfg.horizontal_max_deg)))
     if len(level) < 2:
         return mask
     # A few thousand points of each plane are plenty for its medians: stride the image.
@@ -497,8 +522,7 @@ def _before_step_up(
             nearest_step = min(nearest_step, z_near)
     if not np.isfinite(nearest_step):
         return mask
-    trimmed = mask & (points[..., 2] <= nearest_step - cfg.up_step_band_m)
-    return trimmed if trimmed.sum() >= cfg.up_min_plane_points else mask
+    return mask & (points[..., 2] <= nearest_step - cfg.up_step_band_m)
 
 
 def _upright(clusters: _VoxelClusters) -> NDArray[np.bool_]:
@@ -622,7 +646,8 @@ def detect_planes(
         source = "estimated"
     else:
         up_vec, source = prior_up, "imu"
-    up_vec = _near_ground_up(fits, normals, usable, up_vec, cfg)
+    anchor = up_vec
+    up_vec = _near_ground_up(fits, normals, usable, up_vec, anchor, cfg)
 
     # Cluster and assign; when the level planes' global fits correct the up vector by more
     # than a fraction of a degree (a noisy IMU), cluster once more with the corrected one.
@@ -630,7 +655,7 @@ def detect_planes(
         clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg)
         point_plane, abc, p_count = _assign(points, fits, clusters, cfg, up_vec)
         p_n, _ = plane_from_abc(abc)
-        new_up = _refined_up(up_vec, points, point_plane, p_n, p_count, cfg)
+        new_up = _refined_up(up_vec, anchor, points, point_plane, p_n, p_count, cfg)
         if new_up @ prior_up < 0:
             new_up = -new_up
         moved = float(np.degrees(np.arccos(np.clip(new_up @ up_vec, -1.0, 1.0))))
