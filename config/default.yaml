@@ -89,6 +89,7 @@ hazards:
     near_band_m: 0.6
     min_points: 150
     smoothing: 0.3
+    slope_min_span_m: 1.0
   rules:
     reference_width_px: 320
     corridor_half_width_m: 0.6

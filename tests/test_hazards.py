@@ -115,6 +115,37 @@ def test_a_link_of_two_risers_counts_the_tread_that_went_unseen() -> None:
     assert risers == [1, 2]
 
 
+def test_a_level_nearer_than_the_ground_is_no_step() -> None:
+    from wearaid.hazards.rules import _chain
+
+    rules = CONFIG.hazards.rules
+    # Right before a step up the ground tracking may take the upper level for the ground (it
+    # holds most near points): the strip of road still seen in front of it is no step down.
+    road = _level(-0.15, 1.2)
+    assert _chain([road], False, rules, ground_near_z=1.57) == ([], [])
+    # Beyond the ground's near edge it is one.
+    chain, risers = _chain([road], False, rules, ground_near_z=0.9)
+    assert chain == [road] and risers == [1]
+
+
+def test_only_a_long_ground_has_a_slope_extended_ahead() -> None:
+    from wearaid.hazards.rules import _ground_profile
+
+    gcfg = CONFIG.hazards.ground
+    rng = np.random.default_rng(3)
+    # The road 0.6 m deep before a curb, its far edge smeared up 3 cm by the riser's foot:
+    # extended 3 m on, that slope would put a level 0.15 m lower than it is.
+    z = rng.uniform(1.0, 1.6, 4000)
+    y = -1.65 + np.where(z > 1.45, (z - 1.45) * 0.2, 0.0) + rng.normal(0, 0.005, z.size)
+    slope, offset = _ground_profile(z, y, -1.65, gcfg)
+    assert slope == 0.0 and offset == -1.65
+    # A 1:12 ramp seen over 3 m keeps its slope.
+    z = rng.uniform(1.0, 4.0, 4000)
+    y = -1.65 + (z - 1.0) / 12 + rng.normal(0, 0.01, z.size)
+    slope, offset = _ground_profile(z, y, -1.65, gcfg)
+    assert abs(slope - 1 / 12) < 0.005 and abs(offset - (-1.65 - 1 / 12)) < 0.01
+
+
 def test_a_stair_flight_with_a_tread_unseen_is_counted_whole() -> None:
     from wearaid.hazards.rules import _chain, _count_complete, _regular_flight
 

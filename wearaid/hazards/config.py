@@ -24,6 +24,12 @@ class GroundConfig:
                             "or a level", min=10, max=100000)
     smoothing: float = param(0.3, help="weight of a new measurement of the camera height "
                              "(exponential smoothing)", min=0.01, max=1.0)
+    slope_min_span_m: float = param(1.0, help="the ground's slope along the corridor (a ramp) "
+                                    "is fitted only when the ground reaches this far in depth "
+                                    "(2nd to 98th percentile); a shorter one, the strip before "
+                                    "a curb, is tilted by its smeared far edge and, extended "
+                                    "metres on, made far levels look like falls", unit="m",
+                                    min=0.1, max=10.0)
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from wearaid.hazards.config import HazardsConfig, RuleConfig
+from wearaid.hazards.config import GroundConfig, HazardsConfig, RuleConfig
 from wearaid.hazards.types import HazardType
 from wearaid.planes.detector import HORIZONTAL, VERTICAL, PlanarModel
 
@@ -101,7 +101,7 @@ def _nearest_on_edge(
 
 
 def _chain(
-    levels: list[_Level], upward: bool, cfg: RuleConfig
+    levels: list[_Level], upward: bool, cfg: RuleConfig, ground_near_z: float = -np.inf,
 ) -> tuple[list[_Level], list[int]]:
     """Levels reached from the ground one riser at a time, nearest first, and how many risers
     each link climbs.
@@ -110,11 +110,13 @@ def _chain(
     step), the next ones by the difference of the levels' heights. A flight's risers are alike
     (building codes allow about a centimetre between them): a link about ``k`` times the risers
     so far is ``k`` risers whose treads went unseen (smeared into one level, or hidden behind a
-    nosing), up to ``unseen_risers_max`` more than one, not the end of the flight.
+    nosing), up to ``unseen_risers_max`` more than one, not the end of the flight. A level that
+    begins nearer than the ground (``ground_near_z``) is no step ahead: it is the one the walker
+    stands on, seen while the ground tracking has already moved on to the next.
     """
     sign = 1.0 if upward else -1.0
-    cands = sorted((lv for lv in levels if sign * lv.edge_rise_m >= cfg.step_min_m),
-                   key=lambda lv: lv.z_near)
+    cands = sorted((lv for lv in levels if sign * lv.edge_rise_m >= cfg.step_min_m
+                    and lv.z_near > ground_near_z), key=lambda lv: lv.z_near)
     chain: list[_Level] = []
     risers: list[int] = []
     per_riser: list[float] = []
@@ -248,14 +250,7 @@ def detect_hazards(
     g_seg, g_mask = ground_cands[int(np.argmax(near_counts))]
     g_near = g_mask & (z <= z_nearest + gcfg.near_band_m + 0.5)
     ground_y = float(np.median(y[g_near])) if g_near.any() else float(np.median(y[g_mask]))
-    # The ground's height along the corridor (a ramp rises): y = slope z + offset.
-    gz, gy = z[g_mask], y[g_mask]
-    if np.ptp(gz) > 0.3:
-        dz = gz - gz.mean()
-        g_slope = float(np.dot(dz, gy - gy.mean()) / np.dot(dz, dz))
-        g_offset = float(gy.mean() - g_slope * gz.mean())
-    else:
-        g_slope, g_offset = 0.0, ground_y
+    g_slope, g_offset = _ground_profile(z[g_mask], y[g_mask], ground_y, gcfg)
     measured = -ground_y
     if ground.seen and abs(measured - ground.camera_height_m) < cfg.step_min_m:
         cam_h = ground.camera_height_m + gcfg.smoothing * (measured - ground.camera_height_m)
@@ -296,7 +291,7 @@ def detect_hazards(
 
     # ---- steps and stairs, up then down
     for upward in (True, False):
-        chain, risers = _chain(others, upward, cfg)
+        chain, risers = _chain(others, upward, cfg, float(np.percentile(z[g_mask], 5)))
         if not chain:
             continue
         first = chain[0]
@@ -351,6 +346,18 @@ def detect_hazards(
     observations += _obstacles(x, y - ground_y, z, seg, label, corridor, level_ok, step_zones,
                                cfg)
     return observations, new_ground
+
+
+def _ground_profile(
+    gz: NDArray[np.float64], gy: NDArray[np.float64], ground_y: float, gcfg: GroundConfig
+) -> tuple[float, float]:
+    """The ground's height along the corridor, ``y = slope z + offset`` (a ramp rises); level
+    at ``ground_y`` unless the ground reaches ``slope_min_span_m`` in depth."""
+    if len(gz) < 2 or float(np.subtract(*np.percentile(gz, [98, 2]))) < gcfg.slope_min_span_m:
+        return 0.0, ground_y
+    dz = gz - gz.mean()
+    slope = float(np.dot(dz, gy - gy.mean()) / np.dot(dz, dz))
+    return slope, float(gy.mean() - slope * gz.mean())
 
 
 def _count_complete(
