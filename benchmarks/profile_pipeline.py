@@ -1,6 +1,7 @@
 """Where a frame's time goes: cProfile of Pipeline.process over rendered walks.
 
     python benchmarks/profile_pipeline.py [--resolution 640x480] [--frames 6] [--top 25]
+                                          [--callers percentile]
 
 Renders ``--frames`` consecutive frames of each scenario (not profiled), warms up, then
 profiles the pipeline over all of them and prints the functions by cumulative and by own time,
@@ -32,6 +33,8 @@ def main() -> int:
     parser.add_argument("--resolution", default="320x240")
     parser.add_argument("--frames", type=int, default=6, help="frames per scenario")
     parser.add_argument("--top", type=int, default=25)
+    parser.add_argument("--callers", metavar="NAME",
+                        help="also print who calls the functions matching NAME, and how long")
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     args = parser.parse_args()
     width, height = parse_resolution(args.resolution)
@@ -62,6 +65,11 @@ def main() -> int:
         stats = pstats.Stats(profile, stream=text)
         stats.sort_stats(order).print_stats(args.top)
         print(f"== {count} frames at {width}x{height}, by {order} (divide by {count} per frame)")
+        print(text.getvalue())
+    if args.callers:
+        text = io.StringIO()
+        pstats.Stats(profile, stream=text).sort_stats("cumulative").print_callers(args.callers)
+        print(f"== callers of {args.callers}")
         print(text.getvalue())
     return 0
 

@@ -14,3 +14,5 @@ lighting:
 expect:
   - {type: stairs_up, at: [-1.0, 5.0], to: [1.0, 5.0], height_m: 0.9, steps: 6, riser_m: 0.15,
      tread_m: 0.33}
+  # the terrace (from the sixth riser, 6.65 m) ends 5 m on in a 0.9 m drop, 3.65 m ahead at the end
+  - {type: drop_off, at: [-1.0, 11.65], to: [1.0, 11.65], height_m: -0.9}
