@@ -146,6 +146,34 @@ def test_only_a_long_ground_has_a_slope_extended_ahead() -> None:
     assert abs(slope - 1 / 12) < 0.005 and abs(offset - (-1.65 - 1 / 12)) < 0.01
 
 
+def test_a_head_obstacle_needs_the_space_under_it_seen() -> None:
+    from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
+    from wearaid.hazards.rules import _obstacles
+
+    rules = CONFIG.hazards.rules
+    rng = np.random.default_rng(5)
+    # A sign 0.6 m wide at 1.6-1.8 m, 2.5 m ahead, seen face on.
+    n = 600
+    sign = (rng.uniform(-0.3, 0.3, n), rng.uniform(1.6, 1.8, n), rng.uniform(2.48, 2.52, n))
+    # The ground around and under it, seen (the walker is far enough for it to be in view).
+    g = 3000
+    ground = (rng.uniform(-0.6, 0.6, g), rng.normal(0.0, 0.005, g), rng.uniform(1.5, 3.5, g))
+
+    def run(parts: list[tuple[NDArray[np.float64], ...]]) -> list[str]:
+        x, rise, z = (np.concatenate([p[i] for p in parts]) for i in range(3))
+        label = np.where(rise > 0.1, LABEL_VERTICAL, LABEL_HORIZONTAL).astype(np.uint8)
+        seg = np.where(rise > 0.1, -1, 0).astype(np.int32)
+        corridor = np.abs(x) <= rules.corridor_half_width_m
+        obs = _obstacles(x, rise, z, seg, label, corridor, np.array([True]), [], rules)
+        return [o.type.value for o in obs]
+
+    assert run([sign, ground]) == ["head_obstacle"]
+    # The same points with the ground there out of view (nearer than the lowest ray): nothing
+    # under it was seen, so it is not called a head obstacle.
+    near = tuple(a[ground[2] > 3.0] for a in ground)
+    assert run([sign, near]) == []
+
+
 def test_a_stair_flight_with_a_tread_unseen_is_counted_whole() -> None:
     from wearaid.hazards.rules import _chain, _count_complete, _regular_flight
 

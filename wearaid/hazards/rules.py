@@ -467,12 +467,15 @@ def _obstacles(
     low = candidate & (rise < cfg.obstacle_max_height_m)
     head = candidate & (rise >= cfg.obstacle_max_height_m)
     under = corridor & (rise >= cfg.head_clearance_m) & (rise < cfg.obstacle_max_height_m)
+    floor = corridor & (rise < cfg.head_clearance_m)
     grid_low = np.zeros((n_z, n_x), np.int64)
     grid_head = np.zeros((n_z, n_x), np.int64)
     grid_under = np.zeros((n_z, n_x), np.int64)
+    grid_floor = np.zeros((n_z, n_x), np.int64)
     np.add.at(grid_low, (iz[low], ix[low]), 1)
     np.add.at(grid_head, (iz[head], ix[head]), 1)
     np.add.at(grid_under, (iz[under], ix[under]), 1)
+    np.add.at(grid_floor, (iz[floor], ix[floor]), 1)
     out: list[Observation] = []
     eight = np.ones((3, 3), bool)
 
@@ -506,6 +509,10 @@ def _obstacles(
     hanging = (grid_head >= cfg.min_cell_points) & (grid_under < cfg.min_cell_points)
     # A hanging cell next to an obstacle's cells is that obstacle's upper part (a pole).
     hanging &= ~ndimage.binary_dilation(occupied, structure=eight)
+    # Free space under it is only known where the ground there is seen: nearer than the view's
+    # lowest ray (a pole's top 0.4 m ahead, the top rows of a blank sky matched at 1 m) nothing
+    # under it was seen, free or not.
+    hanging &= ndimage.binary_dilation(grid_floor >= cfg.min_cell_points, structure=eight)
     lab, n = ndimage.label(hanging, structure=eight)
     cell_lab = lab[iz, ix]
     for k in range(1, n + 1):
