@@ -276,6 +276,27 @@ def test_a_jump_to_the_next_tread_moves_a_track_not_its_velocity() -> None:
     assert before - out[0].distance_m > 0.3  # still closing at about 1 m/s
 
 
+def test_an_edge_seen_at_either_end_is_one_track() -> None:
+    # A step's edge across the corridor, its nearest point at one side, then the other (the
+    # head turns): 1.1 m apart across, the same edge.
+    cfg = TrackingConfig()
+    state = TrackerState()
+    ids = set()
+    for i in range(8):
+        x = 0.55 if i % 2 else -0.55
+        ob = Observation(HazardType.STEP_UP, x, 3.5 - i / 15, 0.15, 1.1, 0.8)
+        state, out = update_tracks(state, [ob], i / 15, cfg)
+        ids |= {h.track_id for h in out}
+    assert len(state.tracks) == 1 and len(ids) == 1
+    # Two narrow things 1.1 m apart across stay two.
+    state = TrackerState()
+    for i in range(8):
+        obs = [Observation(HazardType.OBSTACLE, x, 3.5 - i / 15, 0.5, 0.1, 0.8)
+               for x in (-0.55, 0.55)]
+        state, out = update_tracks(state, obs, i / 15, cfg)
+    assert len(out) == 2
+
+
 def test_tracker_keeps_one_id_through_a_missed_frame_and_a_type_change() -> None:
     cfg = TrackingConfig()
     state = TrackerState()

@@ -90,6 +90,17 @@ class TrackerState:
     last_t_s: float | None = field(default=None)
 
 
+def _gap(ax: float, az: float, a_width: float, bx: float, bz: float, b_width: float) -> float:
+    """How far apart two hazards are: in depth, and across where their widths do not overlap.
+
+    A step's edge spans the corridor and its position is the edge's nearest point, which jumps
+    from one side to the other as the head turns: two such points a metre apart across are one
+    edge, not two.
+    """
+    across = max(0.0, abs(ax - bx) - (a_width + b_width) / 2)
+    return math.hypot(across, az - bz)
+
+
 def _predict(track: Track, t_s: float) -> Track:
     dt = max(0.0, t_s - track.last_update_s)
     return replace(track, x_m=track.x_m + track.vx_mps * dt, z_m=track.z_m + track.vz_mps * dt,
@@ -113,7 +124,7 @@ def update_tracks(
         for ti, tr in enumerate(tracks):
             if FAMILY[ob.type] != tr.family:
                 continue
-            d = math.hypot(ob.x_m - tr.x_m, ob.z_m - tr.z_m)
+            d = _gap(ob.x_m, ob.z_m, ob.extent_m, tr.x_m, tr.z_m, tr.extent_m)
             if d <= config.gate_m + config.gate_per_m * ob.distance_m:
                 pairs.append((d, oi, ti))
     pairs.sort()
@@ -158,8 +169,8 @@ def _merge_duplicates(tracks: list[Track], config: TrackingConfig) -> list[Track
     tracks = sorted(tracks, key=lambda t: t.id)
     kept: list[Track] = []
     for tr in tracks:
-        twin = next((k for k, o in enumerate(kept) if o.family == tr.family and math.hypot(
-            o.x_m - tr.x_m, o.z_m - tr.z_m) <= config.merge_m), None)
+        twin = next((k for k, o in enumerate(kept) if o.family == tr.family and _gap(
+            o.x_m, o.z_m, o.extent_m, tr.x_m, tr.z_m, tr.extent_m) <= config.merge_m), None)
         if twin is None:
             kept.append(tr)
             continue
