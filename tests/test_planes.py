@@ -299,6 +299,25 @@ def test_eval_planes_scores_a_labelled_frame_file(
     assert (tmp_path / "ov" / "step.png").is_file()
 
 
+def test_eval_planes_reports_the_up_vectors_error_where_gravity_is_known() -> None:
+    from wearaid.evaluate.planes import EvalFrame, evaluate_frames, scenario_frames
+
+    report = evaluate_frames(scenario_frames(["curb_up"], CONFIG, [1.0, 3.0], seed=0), CONFIG,
+                             ["tensor_voting"], None)
+    for frame in report["frames"]:
+        # the simulated IMU is about a degree off; the ground's fit brings the model nearer
+        assert 0.0 < frame["imu_up_error_deg"] < 3.0
+        assert 0.0 <= frame["tensor_voting"]["up_error_deg"] < frame["imu_up_error_deg"]
+    up = report["summary"]["tensor_voting"]["up_error_deg"]
+    assert up["mean"] <= up["p95"] <= up["max"] < report["summary"]["imu_up_error_deg"]["max"]
+    # A frame file carries no gravity truth: no up error is claimed.
+    points, labels, imu, K = stepped_cloud([2.0], [0.15], noise_at_1m=0.003, seed=8)
+    plain = EvalFrame("step", points, labels, imu, K, None, 1.6)
+    report = evaluate_frames(iter([plain]), CONFIG, ["tensor_voting"], None)
+    assert "up_error_deg" not in report["frames"][0]["tensor_voting"]
+    assert "imu_up_error_deg" not in report["summary"]
+
+
 def test_eval_planes_rejects_a_malformed_file(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

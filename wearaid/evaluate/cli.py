@@ -95,6 +95,11 @@ def _eval_planes(args: argparse.Namespace) -> int:
         s = summary[m]
         print(f"{m}: mean {_fmt(s['mean'])}, max {_fmt(s['max'])}, median "
               f"{_fmt(s['median_ms'], 1)} ms per frame")
+    ups = [(m, summary[m].get("up_error_deg")) for m in methods]
+    for m, up in [*ups, ("imu", summary.get("imu_up_error_deg"))]:
+        if up:
+            print(f"{m} up vector vs gravity: mean {up['mean']:.2f}, p95 {up['p95']:.2f}, "
+                  f"max {up['max']:.2f} deg")
     lo, hi = summary["range_m"]
     print(f"depth range used: {lo:g}-{hi:g} m")
     return 0

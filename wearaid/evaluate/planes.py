@@ -63,6 +63,13 @@ class EvalFrame:
     camera_height_m: float
     truth_planes: NDArray[np.int32] | None = None
     truth_depth: NDArray[np.float32] | None = None
+    up_true: NDArray[np.float64] | None = None  # gravity, where known (rendered frames)
+
+
+def angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """The angle between two vectors, in degrees."""
+    cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
 def frame_from_file(path: Path, config: Config) -> EvalFrame:
@@ -109,7 +116,7 @@ def scenario_frames(
                 name=f"{scenario.name}@{t:.1f}s", points=depth.points, labels=rendered.labels,
                 up=rendered.up_imu, K=depth.K, image=rendered.left,
                 camera_height_m=height, truth_planes=rendered.planes,
-                truth_depth=rendered.depth,
+                truth_depth=rendered.depth, up_true=rendered.up_true,
             )
 
 
@@ -157,6 +164,11 @@ def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel]) ->
     cv2.imwrite(str(path), np.concatenate(tiles, axis=1))
 
 
+def _spread(values: Sequence[float]) -> dict[str, float]:
+    return {"mean": float(np.mean(values)), "p95": float(np.percentile(values, 95)),
+            "max": float(np.max(values))}
+
+
 def evaluate_frames(
     frames: Iterator[EvalFrame], config: Config, methods: Sequence[str],
     overlay_dir: Path | None, progress: Any = None,
@@ -167,6 +179,8 @@ def evaluate_frames(
         overlay_dir.mkdir(parents=True, exist_ok=True)
     for frame in frames:
         entry: dict[str, Any] = {"name": frame.name}
+        if frame.up_true is not None and frame.up is not None:
+            entry["imu_up_error_deg"] = angle_deg(frame.up, frame.up_true)
         models: dict[str, PlanarModel] = {}
         for method in methods:
             model, ms = run_method(frame, config, method)
@@ -179,6 +193,8 @@ def evaluate_frames(
                 "up_source": model.up_source,
                 "stage_ms": model.timings_ms,
             }
+            if frame.up_true is not None:
+                entry[method]["up_error_deg"] = angle_deg(model.up, frame.up_true)
             models[method] = model
         if overlay_dir is not None:
             safe = frame.name.replace("@", "_at_").replace("/", "_")
@@ -196,5 +212,11 @@ def evaluate_frames(
             "max": float(np.max(vals)) if vals else float("nan"),
             "median_ms": float(np.median(times)) if times else float("nan"),
         }
+        ups = [r[method]["up_error_deg"] for r in results if "up_error_deg" in r[method]]
+        if ups:  # how far the model's up is from gravity, where the truth is known
+            summary[method]["up_error_deg"] = _spread(ups)
+    imu = [r["imu_up_error_deg"] for r in results if "imu_up_error_deg" in r]
+    if imu:
+        summary["imu_up_error_deg"] = _spread(imu)
     summary["range_m"] = [config.depth.min_range_m, config.depth.max_range_m]
     return {"frames": results, "summary": summary}
