@@ -468,14 +468,13 @@ def _obstacles(
     head = candidate & (rise >= cfg.obstacle_max_height_m)
     under = corridor & (rise >= cfg.head_clearance_m) & (rise < cfg.obstacle_max_height_m)
     floor = corridor & (rise < cfg.head_clearance_m)
-    grid_low = np.zeros((n_z, n_x), np.int64)
-    grid_head = np.zeros((n_z, n_x), np.int64)
-    grid_under = np.zeros((n_z, n_x), np.int64)
-    grid_floor = np.zeros((n_z, n_x), np.int64)
-    np.add.at(grid_low, (iz[low], ix[low]), 1)
-    np.add.at(grid_head, (iz[head], ix[head]), 1)
-    np.add.at(grid_under, (iz[under], ix[under]), 1)
-    np.add.at(grid_floor, (iz[floor], ix[floor]), 1)
+    cell = iz * n_x + ix
+
+    def grid(sel: NDArray[np.bool_]) -> NDArray[np.int64]:
+        """Points of ``sel`` per cell (bincount: np.add.at is ten times slower)."""
+        return np.bincount(cell[sel], minlength=n_z * n_x).reshape(n_z, n_x)
+
+    grid_low, grid_head, grid_under, grid_floor = grid(low), grid(head), grid(under), grid(floor)
     out: list[Observation] = []
     eight = np.ones((3, 3), bool)
 
