@@ -335,6 +335,11 @@ def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
     assert measures["first_detection_m"] >= 3.0
     assert measures["distance_error_m"] < 0.15
     assert measures["false_alarms"] <= 1
+    # every false alarm is listed as first reported, where and when
+    assert len(measures["false_alarm_tracks"]) == measures["false_alarms"]
+    for fa in measures["false_alarm_tracks"]:
+        assert fa["type"] in measures["false_alarm_types"]
+        assert 0.0 <= fa["first_reported_s"] <= 10.0 and fa["distance_m"] > 0.0
 
 
 def test_hazard_free_walk_stays_silent() -> None:

@@ -147,8 +147,11 @@ def _eval_hazards(args: argparse.Namespace) -> int:
         frame_reports.append({"name": frame.name, "hazards": rows})
 
     def progress(m: dict[str, Any]) -> None:
+        fas = "".join(f"; false alarm: {fa['type']} {fa['distance_m']:.1f} m, "
+                      f"{fa['bearing_deg']:+.0f} deg at {fa['first_reported_s']:.1f} s"
+                      for fa in m.get("false_alarm_tracks", []))
         print(f"eval hazards: {m['name']}: recall {_fmt(m['recall'], 2)}, false alarms "
-              f"{m['false_alarms']}, first at {_fmt(m['first_detection_m'], 1)} m",
+              f"{m['false_alarms']}, first at {_fmt(m['first_detection_m'], 1)} m{fas}",
               file=sys.stderr)
 
     report: dict[str, Any] = {}

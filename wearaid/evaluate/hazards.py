@@ -160,6 +160,7 @@ def evaluate_walk(
     scenario = load_scenario(name)
     matches: list[_Match] = []
     tracks: dict[int, Hazard] = {}
+    first_report: dict[int, tuple[float, Hazard]] = {}  # when and where each was first reported
     min_distance = [math.inf] * len(scenario.expect)
     ms: list[float] = []
     t_last = 0.0
@@ -185,6 +186,7 @@ def evaluate_walk(
                 min_distance[i] = min(min_distance[i], e.distance_m)
             for h in result.hazards:
                 tracks[h.track_id] = h
+                first_report.setdefault(h.track_id, (frame.source_t_s, h))
             matches += match_frame(result.hazards, expected, frame.source_t_s)
             t_last = frame.source_t_s
             if on_frame is not None:
@@ -194,6 +196,13 @@ def evaluate_walk(
     types = [str(e.type) for e in scenario.expect]
     measures = scenario_measures(len(types), types, min_distance, matches, tracks, minutes)
     measures["name"] = scenario.name
+    matched = {m.track_id for m in matches}
+    # Each false alarm as the walker first heard it: what, when, where.
+    measures["false_alarm_tracks"] = [
+        {"track_id": t, "type": h.type.value, "first_reported_s": at,
+         "distance_m": h.distance_m, "bearing_deg": h.bearing_deg, "height_m": h.height_m}
+        for t, (at, h) in sorted(first_report.items()) if t not in matched
+    ]
     measures["frames"] = len(ms)
     measures["median_ms"] = _median(ms)
     raw = {"types": types, "min_distance": min_distance, "matches": matches, "tracks": tracks,
