@@ -17,18 +17,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from wearaid.config import CONFIG_DIR, load_config
-from wearaid.depth.stereo import DepthStage
-from wearaid.evaluate.planes import EvalFrame, run_method
-from wearaid.sim.render import renderer_for, rig_calibration
+from wearaid.evaluate.planes import angle_deg, run_method, scenario_frames
 from wearaid.sim.scenario import builtin_scenario_names, load_scenario
-
-
-def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
-    cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
 def main() -> int:
@@ -40,20 +32,14 @@ def main() -> int:
     ap.add_argument("--json", type=Path, help="also write the per-frame rows here")
     args = ap.parse_args()
     config = load_config(args.config)
-    stage = DepthStage(rig_calibration(config.sim), config.depth)
     rows: list[tuple[str, float, float]] = []  # frame, IMU's error, model's error (deg)
     for name in args.scenarios or builtin_scenario_names():
-        scenario = load_scenario(name)
-        renderer = renderer_for(scenario, config.sim)
-        for t in np.arange(0.5, scenario.walk.duration_s, args.every):
-            rendered = renderer.render(float(t), 0)
-            depth = stage.process(rendered.left, rendered.right)
-            frame = EvalFrame(name=f"{name}@{t:.1f}s", points=depth.points,
-                              labels=rendered.labels, up=rendered.up_imu, K=depth.K,
-                              image=rendered.left, camera_height_m=1.6)
+        times = np.arange(0.5, load_scenario(name).walk.duration_s, args.every).tolist()
+        for frame in scenario_frames([name], config, times, seed=0):
+            assert frame.up is not None and frame.up_true is not None  # rendered frames
             model, _ = run_method(frame, config, "tensor_voting")
-            rows.append((frame.name, _angle_deg(rendered.up_imu, rendered.up_true),
-                         _angle_deg(model.up, rendered.up_true)))
+            rows.append((frame.name, angle_deg(frame.up, frame.up_true),
+                         angle_deg(model.up, frame.up_true)))
         print(f"up_error: {name} done ({len(rows)} frames)", file=sys.stderr, flush=True)
     imu = np.array([r[1] for r in rows])
     mod = np.array([r[2] for r in rows])

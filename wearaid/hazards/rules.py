@@ -290,8 +290,9 @@ def detect_hazards(
     step_zones: list[tuple[float, float, float]] = []  # (z from, z to, top) of steps up
 
     # ---- steps and stairs, up then down
+    g_start = float(np.percentile(z[g_mask], 5))
     for upward in (True, False):
-        chain, risers = _chain(others, upward, cfg, float(np.percentile(z[g_mask], 5)))
+        chain, risers = _chain(others, upward, cfg, g_start)
         if not chain:
             continue
         first = chain[0]
