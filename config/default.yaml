@@ -47,7 +47,8 @@ sim:
     imu_sigma_deg: 1.0}
 
 depth:
-  num_disparities: 64
+  num_disparities: 0           # 0: enough for points nearest_match_m away, whatever the camera
+  nearest_match_m: 0.47
   min_disparity: 0
   block_size: 9
   p1_per_channel: 16

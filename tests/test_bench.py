@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from wearaid.bench.speed import (
     frame_plan,
     median_p95,
     parse_resolution,
+    rig_disparities,
 )
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.cli import main
@@ -110,13 +112,16 @@ def test_frames_out_of_range_is_a_config_error(capsys: pytest.CaptureFixture[str
 
 def test_config_at_scales_the_disparity_range_with_the_width() -> None:
     config = load_config(CONFIG_DIR / "sim.yaml")
-    base = config.depth.num_disparities
-    assert config.sim.rig.width_px == 320 and base == 64
+    assert config.sim.rig.width_px == 320 and config.depth.num_disparities == 0  # automatic
+    assert rig_disparities(config) == 64
     vga = config_at(config, 640, 480)
     assert (vga.sim.rig.width_px, vga.sim.rig.height_px) == (640, 480)
-    assert vga.depth.num_disparities == 128
-    odd = config_at(config, 200, 150)
-    assert odd.depth.num_disparities == 48  # 40 rounded up to a multiple of 16
+    assert rig_disparities(vga) == 128
+    assert rig_disparities(config_at(config, 200, 150)) == 48  # 40 rounded up to a multiple of 16
+    # An explicit range is scaled with the width.
+    fixed = replace(config, depth=replace(config.depth, num_disparities=64))
+    assert config_at(fixed, 640, 480).depth.num_disparities == 128
+    assert config_at(fixed, 200, 150).depth.num_disparities == 48
     assert config_at(config, 320, 240).depth == config.depth
     # nothing else changes
     assert vga.planes == config.planes and vga.sim.rig.hfov_deg == config.sim.rig.hfov_deg

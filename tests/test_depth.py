@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -155,3 +156,49 @@ def test_real_pairs_score(shared_data: Path) -> None:
     for entry in entries.values():
         assert entry["valid_fraction"] > 0.5
         assert entry["bad_pixel_rate"] < 0.25
+
+
+def _textured_pair(shift_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random texture seen by both eyes ``shift_px`` apart: a wall parallel to the image."""
+    import cv2
+
+    rng = np.random.default_rng(3)
+    wide = rng.integers(0, 256, (240, 320 + shift_px), dtype=np.uint8)
+    wide = np.asarray(cv2.GaussianBlur(wide, (3, 3), 0.8), dtype=np.uint8)
+    return wide[:, :320].copy(), wide[:, shift_px:].copy()
+
+
+def test_automatic_disparity_range_reaches_the_nearest_match_of_any_camera() -> None:
+    # A long-focus camera (f 500 px, baseline 0.1 m) and a wall 0.556 m away: 90 px of
+    # disparity, beyond the sim rig's 64.
+    K = np.array([[500.0, 0, 160], [0, 500.0, 120], [0, 0, 1]])
+    calib = StereoCalibration((320, 240), K, np.zeros(5), K.copy(), np.zeros(5), np.eye(3),
+                              np.array([-0.1, 0.0, 0.0]), rectified=True)
+    left, right = _textured_pair(90)
+    auto = DepthStage(calib, CONFIG.depth)
+    assert CONFIG.depth.num_disparities == 0
+    assert auto.num_disparities == 112  # 50 px m / 0.47 m = 106 px, to a multiple of 16
+    z = auto.process(left, right).points[..., 2]
+    inner = z[40:200, 150:300]
+    assert np.mean(np.isfinite(inner)) > 0.8
+    assert abs(float(np.nanmedian(inner)) - 50.0 / 90.0) < 0.01
+    # A fixed 64 px range cannot reach it: no point of it is measured right.
+    fixed = DepthStage(calib, replace(CONFIG.depth, num_disparities=64))
+    assert fixed.num_disparities == 64
+    z64 = fixed.process(left, right).points[..., 2][40:200, 150:300]
+    with np.errstate(invalid="ignore"):
+        right_there = np.abs(z64 - 50.0 / 90.0) < 0.02
+    assert right_there.mean() < 0.05
+    # On the simulated rig the automatic range is the 64 px it was tuned with.
+    from wearaid.sim.render import rig_calibration
+
+    assert DepthStage(rig_calibration(CONFIG.sim), CONFIG.depth).num_disparities == 64
+
+
+def test_automatic_disparity_range_rejects_a_degenerate_calibration() -> None:
+    from wearaid.depth.stereo import resolve_num_disparities
+
+    with pytest.raises(DataError, match="focal length x baseline"):
+        resolve_num_disparities(CONFIG.depth, 0.0)
+    assert resolve_num_disparities(CONFIG.depth, 1000.0) == 256  # capped
+    assert resolve_num_disparities(replace(CONFIG.depth, num_disparities=32), 1000.0) == 32

@@ -28,6 +28,7 @@ import numpy as np
 
 from wearaid.bench.config import SpeedBenchConfig
 from wearaid.config import Config
+from wearaid.depth.stereo import resolve_num_disparities
 from wearaid.errors import ConfigError, WearaidError
 from wearaid.pipeline import STAGES
 from wearaid.schema import build, to_plain
@@ -76,7 +77,9 @@ def config_at(config: Config, width_px: int, height_px: int) -> Config:
     """
     rig = config.sim.rig
     scale = width_px / rig.width_px
-    num_disparities = 16 * max(1, math.ceil(config.depth.num_disparities * scale / 16))
+    # An automatic range (0) follows the rig's focal length by itself.
+    num_disparities = (16 * max(1, math.ceil(config.depth.num_disparities * scale / 16))
+                       if config.depth.num_disparities else 0)
     try:
         return dataclasses.replace(
             config,
@@ -273,6 +276,14 @@ def run_worker(frames_path: Path, config: Config, bench: SpeedBenchConfig) -> di
     return report
 
 
+def rig_disparities(config: Config) -> int:
+    """The disparity range the depth stage searches for the simulated rig of ``config``."""
+    from wearaid.sim.render import rig_calibration
+
+    calib = rig_calibration(config.sim)
+    return resolve_num_disparities(config.depth, float(calib.K1[0, 0]) * calib.baseline_m)
+
+
 def run_speed(
     config: Config,
     resolutions: Sequence[tuple[int, int]],
@@ -292,7 +303,7 @@ def run_speed(
                 at, scenarios, bench.frames, bench.warmup_frames, bench.seed, frames_path, say
             )
             timed = run_worker(frames_path, at, bench)
-            run = summarize((width, height), timed, at.depth.num_disparities)
+            run = summarize((width, height), timed, rig_disparities(at))
             say(
                 f"median {run['total_ms']['median']:.1f} ms, p95 {run['total_ms']['p95']:.1f} "
                 f"ms, {run['fps']:.1f} fps, peak RSS {run['peak_rss_mb']:.0f} MB"

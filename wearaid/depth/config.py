@@ -12,7 +12,14 @@ class DepthConfig:
     """OpenCV StereoSGBM and the filters around it (see cv2.StereoSGBM_create)."""
 
     num_disparities: int = param(
-        64, help="disparity search range; a multiple of 16", unit="px", min=16, max=512
+        0, help="disparity search range; a multiple of 16, or 0 for the smallest that matches "
+        "points as near as nearest_match_m with the camera's own focal length and baseline "
+        "(64 px for the simulated 320x240 rig; 128 at 640x480)", unit="px", min=0, max=512
+    )
+    nearest_match_m: float = param(
+        0.47, help="with num_disparities 0: the nearest point the matcher must reach (a point "
+        "nearer than its range is not just lost, it is matched wrongly: a false far point)",
+        unit="m", min=0.1, max=10.0,
     )
     min_disparity: int = param(0, help="smallest disparity searched", unit="px", min=0, max=256)
     block_size: int = param(9, help="matching window side; odd", unit="px", min=1, max=31)

@@ -36,6 +36,22 @@ def _shift(image: NDArray[np.uint8], dx: float) -> NDArray[np.uint8]:
                       dtype=np.uint8)
 
 
+#: The widest disparity search the automatic range takes (SGBM's memory and time grow with it).
+MAX_AUTO_DISPARITIES = 256
+
+
+def resolve_num_disparities(config: DepthConfig, fb_px_m: float) -> int:
+    """The disparity search range for a camera whose focal length times baseline is
+    ``fb_px_m``: ``config.num_disparities`` when set, else the smallest multiple of 16 that
+    reaches ``nearest_match_m`` (at most MAX_AUTO_DISPARITIES)."""
+    if config.num_disparities:
+        return config.num_disparities
+    if not np.isfinite(fb_px_m) or fb_px_m <= 0:
+        raise DataError(f"calibration: focal length x baseline must be positive, got {fb_px_m!r}")
+    needed = fb_px_m / config.nearest_match_m - config.min_disparity
+    return int(min(MAX_AUTO_DISPARITIES, 16 * max(1, int(np.ceil(needed / 16 - 1e-9)))))
+
+
 @dataclass(frozen=True)
 class DepthResult:
     """The depth stage's output for one frame.
@@ -106,10 +122,11 @@ class DepthStage:
             baseline = float(-P2[0, 3] / P2[0, 0])
         self.K = K
         self.baseline_m = baseline
+        self.num_disparities = resolve_num_disparities(config, float(K[0, 0]) * baseline)
         bs = config.block_size
         self._matcher = cv2.StereoSGBM.create(
             minDisparity=config.min_disparity,
-            numDisparities=config.num_disparities,
+            numDisparities=self.num_disparities,
             blockSize=bs,
             P1=config.p1_per_channel * bs * bs,
             P2=config.p2_per_channel * bs * bs,

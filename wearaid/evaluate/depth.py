@@ -101,7 +101,10 @@ def _real_pair(
     K = np.array([[f, 0, size[0] / 2], [0, f, size[1] / 2], [0, 0, 1.0]])
     calib = StereoCalibration(size, K, np.zeros(5), K.copy(), np.zeros(5), np.eye(3),
                               np.array([-baseline_m, 0.0, 0.0]), rectified=True)
-    depth_cfg = replace(config.depth, max_range_m=100.0)
+    # A fixed range at these scales (the scenes' nearest points fit in 64 px), as when these
+    # figures were first measured: the automatic one would search for points 0.47 m away.
+    depth_cfg = replace(config.depth, max_range_m=100.0,
+                        num_disparities=config.depth.num_disparities or 64)
     stage = DepthStage(calib, depth_cfg)
     disp = stage.disparity(small_l, small_r)
     entry = score_disparity(disp, truth.astype(np.float64) * scale, f * baseline_m,
