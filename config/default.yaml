@@ -102,6 +102,7 @@ hazards:
     riser_max_m: 0.25
     riser_tolerance_m: 0.04
     unseen_risers_max: 2
+    level_min_width_m: 0.25
     tread_min_m: 0.18
     tread_max_m: 0.6
     stairs_min_width_m: 0.8

@@ -128,6 +128,40 @@ def test_a_level_nearer_than_the_ground_is_no_step() -> None:
     assert chain == [road] and risers == [1]
 
 
+def test_the_ground_is_the_level_around_the_feet_not_the_first_step() -> None:
+    # A camera 1 m up looking steeply down (75 deg) at the foot of a flight: the floor shows
+    # all round the feet, under and behind the body origin; the first step starts 0.15 m ahead
+    # and fills more of the view ahead. The walker stands on the floor.
+    points, _, up, K = stepped_cloud([0.15, 0.43], [0.09, 0.18], camera_height_m=1.0,
+                                     pitch_deg=75.0, noise_at_1m=0.002, seed=4)
+    model = detect_planes(points, CONFIG.planes, up, K=K, expected_camera_height_m=1.65)
+    found, ground = detect_hazards(model, points, GroundState(1.65), CONFIG.hazards, K)
+    assert ground.camera_height_m == pytest.approx(1.0, abs=0.02)
+    flight = _only(found, HazardType.STAIRS_UP)
+    assert flight.steps == 2
+    assert flight.riser_m == pytest.approx(0.09, abs=0.01)
+    assert flight.z_m == pytest.approx(0.15, abs=0.05)
+
+
+def _raised_patch(half_width_m: float) -> list[Observation]:
+    """Flat ground with a patch 0.2 m high, 2.0-2.4 m ahead, ``half_width_m`` each side."""
+    points, _, up, K = stepped_cloud([], [], noise_at_1m=0.002, seed=5)
+    forward = np.array([0.0, 0.0, 1.0]) - up[2] * up
+    ahead = points @ (forward / np.linalg.norm(forward))
+    patch = (np.abs(points[..., 0]) < half_width_m) & (ahead > 2.0) & (ahead < 2.4)
+    points[patch] += (0.2 * up).astype(np.float32)
+    return _hazards(points, up, K)
+
+
+def test_a_level_too_narrow_for_a_tread_is_no_step() -> None:
+    assert CONFIG.hazards.rules.level_min_width_m == 0.25
+    wide = _only(_raised_patch(0.3), HazardType.STEP_UP)
+    assert wide.height_m == pytest.approx(0.2, abs=0.02)
+    # 0.2 m across (a shoe on the floor, a box's top): no step; a thing standing on the ground
+    # is the obstacle map's, from its sides, which this patch has none of.
+    assert not [o for o in _raised_patch(0.1) if o.type == HazardType.STEP_UP]
+
+
 def test_only_a_long_ground_has_a_slope_extended_ahead() -> None:
     from wearaid.hazards.rules import _ground_profile
 
@@ -349,12 +383,12 @@ def test_hazard_free_walk_stays_silent() -> None:
     assert measures["tracks"] == 0
 
 
-def _kinect_flight(shared_data: Path, tmp_path: Path) -> Observation:
+def _kinect_flight(shared_data: Path, tmp_path: Path, which: str = "0001") -> Observation:
     from wearaid.evaluate.frames import import_kinect_stairs, load_labelled_frame
     from wearaid.evaluate.hazards import hazards_in_frame
 
     paths = import_kinect_stairs(shared_data / "kinect2_stairs", tmp_path)
-    frame = load_labelled_frame(next(p for p in paths if p.stem.endswith("0001")))
+    frame = load_labelled_frame(next(p for p in paths if p.stem.endswith(which)))
     flights = [o for o in hazards_in_frame(frame, CONFIG) if o.type == HazardType.STAIRS_UP]
     assert len(flights) == 1
     return flights[0]
@@ -414,3 +448,12 @@ def test_a_recorded_walk_scores_as_the_live_run(tmp_path: Path) -> None:
     assert len(live) == len(replay) == live_m["frames"]
     assert live == replay
     assert live_m["recall"] == replay_m["recall"] == 1.0
+
+
+def test_kinect_steep_view_from_the_foot_of_the_flight(shared_data: Path, tmp_path: Path) -> None:
+    # 0000 looks steeply down at the first two steps, one foot on the first, one on the floor
+    # (the folder's README); no reference figures, but these stairs ascend from the floor.
+    flight = _kinect_flight(shared_data, tmp_path, "0000")
+    assert flight.steps == 2
+    assert 0.07 <= (flight.riser_m or 0.0) <= 0.13
+    assert flight.distance_m < 0.5

@@ -60,6 +60,9 @@ class RuleConfig:
                                    "this many risers more than one, whose treads went unseen "
                                    "(it must be that many risers high, within the tolerance)",
                                    min=0, max=5)
+    level_min_width_m: float = param(0.25, help="narrowest level across the corridor that can be "
+                                     "a step's tread (a shoe on a step, a box top: obstacles)",
+                                     unit="m", min=0.0, max=2.0)
     tread_min_m: float = param(0.18, help="shortest tread of a flight", unit="m", min=0.05,
                                max=1.0)
     tread_max_m: float = param(0.60, help="longest tread of a flight (a longer one ends it)",

@@ -245,9 +245,16 @@ def detect_hazards(
                         <= cfg.step_max_m + 0.05]
     if not ground_cands:
         return _obstacles_only(x, y, z, seg, label, corridor, level_ok, ground, cfg)
-    z_nearest = min(float(np.percentile(z[m], 2)) for _, m in ground_cands)
-    near_counts = [int((m & (z <= z_nearest + gcfg.near_band_m)).sum()) for _, m in ground_cands]
-    g_seg, g_mask = ground_cands[int(np.argmax(near_counts))]
+    # The walker stands on the walkable level with most points near the feet. A camera that
+    # looks steeply down (or a wide one) sees the ground under and just behind the body origin
+    # too: those points count (a foot on a stair's first step while the other is on the floor
+    # sees the floor all round the feet, the step only ahead of them).
+    feet = (np.abs(x) <= cfg.corridor_half_width_m) & (z > -gcfg.near_band_m)
+    near_masks = [feet & (seg == sid) for sid, _ in ground_cands]
+    z_nearest = min(float(np.percentile(z[m], 2)) for m in near_masks)
+    near_counts = [int((m & (z <= z_nearest + gcfg.near_band_m)).sum()) for m in near_masks]
+    g_pick = int(np.argmax(near_counts))
+    g_seg, g_mask = ground_cands[g_pick]
     g_near = g_mask & (z <= z_nearest + gcfg.near_band_m + 0.5)
     ground_y = float(np.median(y[g_near])) if g_near.any() else float(np.median(y[g_mask]))
     g_slope, g_offset = _ground_profile(z[g_mask], y[g_mask], ground_y, gcfg)
@@ -263,6 +270,9 @@ def detect_hazards(
         if sid == g_seg:
             continue
         zs = z[m]
+        xs = np.percentile(x[m], [2, 98])
+        if xs[1] - xs[0] < cfg.level_min_width_m:
+            continue  # too narrow for a tread: left to the obstacle map
         z_near = float(np.percentile(zs, 5))
         near_edge = m & (z <= z_near + 0.15)
         y_near = float(np.median(y[near_edge])) if near_edge.any() else float(np.median(y[m]))
@@ -290,7 +300,7 @@ def detect_hazards(
     step_zones: list[tuple[float, float, float]] = []  # (z from, z to, top) of steps up
 
     # ---- steps and stairs, up then down
-    g_start = float(np.percentile(z[g_mask], 5))
+    g_start = float(np.percentile(z[near_masks[g_pick]], 5))
     for upward in (True, False):
         chain, risers = _chain(others, upward, cfg, g_start)
         if not chain:
