@@ -376,11 +376,15 @@ def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
         assert 0.0 <= fa["first_reported_s"] <= 10.0 and fa["distance_m"] > 0.0
 
 
-def test_hazard_free_walk_stays_silent() -> None:
-    from wearaid.evaluate.hazards import evaluate_walk
+def test_hazard_free_walk_stays_silent_with_two_seeds() -> None:
+    from wearaid.evaluate.hazards import evaluate_hazards
 
-    measures, _ = evaluate_walk("flat_sidewalk", CONFIG)
-    assert measures["tracks"] == 0
+    report = evaluate_hazards(["flat_sidewalk"], CONFIG, seeds=[0, 1])
+    assert [(s["name"], s["seed"]) for s in report["scenarios"]] == [
+        ("flat_sidewalk", 0), ("flat_sidewalk", 1)]
+    assert [s["tracks"] for s in report["scenarios"]] == [0, 0]
+    assert [p["seed"] for p in report["per_seed"]] == [0, 1]
+    assert report["overall"]["hazard_free_false_alarms_per_min"] == 0.0
 
 
 def _kinect_flight(shared_data: Path, tmp_path: Path, which: str = "0001") -> Observation:
@@ -457,3 +461,33 @@ def test_kinect_steep_view_from_the_foot_of_the_flight(shared_data: Path, tmp_pa
     assert flight.steps == 2
     assert 0.07 <= (flight.riser_m or 0.0) <= 0.13
     assert flight.distance_m < 0.5
+
+
+class _FirstFrameError(Exception):
+    """Stops a walk after its first frame (the test needs no more)."""
+
+
+def _first_left(seed: int | None) -> NDArray[np.uint8]:
+    from wearaid.evaluate.hazards import evaluate_walk
+
+    def stop(result: Any, expected: Any) -> None:
+        raise _FirstFrameError(result.depth.left)
+
+    with pytest.raises(_FirstFrameError) as got:
+        evaluate_walk("curb_down", CONFIG, seed=seed, on_frame=stop)
+    return np.asarray(got.value.args[0])
+
+
+def test_eval_seed_renders_another_walk() -> None:
+    assert CONFIG.sim.seed == 0
+    default, zero, one = _first_left(None), _first_left(0), _first_left(1)
+    assert np.array_equal(default, zero)  # None: the config's seed
+    differ = np.mean(zero.astype(int) != one.astype(int))
+    assert differ > 0.5  # other textures and noise: most pixels change
+
+
+def test_eval_seeds_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
+    from wearaid.cli import main
+
+    assert main(["eval", "hazards", "curb_down", "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err

@@ -150,15 +150,22 @@ def _eval_hazards(args: argparse.Namespace) -> int:
         fas = "".join(f"; false alarm: {fa['type']} {fa['distance_m']:.1f} m, "
                       f"{fa['bearing_deg']:+.0f} deg at {fa['first_reported_s']:.1f} s"
                       for fa in m.get("false_alarm_tracks", []))
-        print(f"eval hazards: {m['name']}: recall {_fmt(m['recall'], 2)}, false alarms "
+        print(f"eval hazards: {m['name']} (seed {m['seed']}): recall {_fmt(m['recall'], 2)}, "
+              f"false alarms "
               f"{m['false_alarms']}, first at {_fmt(m['first_detection_m'], 1)} m{fas}",
               file=sys.stderr)
 
     report: dict[str, Any] = {}
     if args.recording and len(names) != 1:
         raise ConfigError(f"--recording: name the one scenario it recorded, got {names!r}")
+    if args.seeds < 1:
+        raise ConfigError(f"--seeds: expected at least 1, got {args.seeds}")
+    first = args.seed if args.seed is not None else config.sim.seed
+    seeds = [first + k for k in range(args.seeds)]
+    if args.recording and args.seeds > 1:
+        raise ConfigError("--seeds: a recording is one walk, rendered once; drop --seeds")
     if names:
-        report = evaluate_hazards(names, config, seed=args.seed, progress=progress,
+        report = evaluate_hazards(names, config, seeds=seeds, progress=progress,
                                   overlay_dir=Path(args.overlay) if args.overlay else None,
                                   recording=Path(args.recording) if args.recording else None)
     if frame_reports:
@@ -169,8 +176,14 @@ def _eval_hazards(args: argparse.Namespace) -> int:
     if names:
         keys = ["recall", "precision", "false_alarms_per_min", "first_detection_m",
                 "distance_error_m", "bearing_error_deg", "height_error_m", "stair_count_exact"]
-        table = [[s["name"]] + [_fmt(s[k], 2) for k in keys] + [" ".join(s["missed"]) or "-"]
-                 for s in [*report["scenarios"], {"name": "overall", **report["overall"]}]]
+        several = len(seeds) > 1
+        rows = [{**s, "name": f"{s['name']}@seed{s['seed']}" if several else s["name"]}
+                for s in report["scenarios"]]
+        rows += [{"name": f"overall@seed{p['seed']}", "missed": [], **p["overall"]}
+                 for p in report.get("per_seed", [])]
+        rows.append({"name": "overall", **report["overall"]})
+        table = [[s["name"]] + [_fmt(s[k], 2) for k in keys]
+                 + [" ".join(s.get("missed", [])) or "-"] for s in rows]
         print_table(["scenario", "recall", "precision", "FA/min", "first m", "dist err m",
                      "bear err deg", "height err m", "stairs ok", "missed"], table)
         o = report["overall"]
@@ -235,7 +248,11 @@ def register(sub: Subparsers) -> None:
     hz.add_argument("--recording", metavar="DIR", help="score a recorded walk of the one "
                     "scenario named (wearaid record --scenario NAME --out DIR) instead of "
                     "rendering it")
-    hz.add_argument("--seed", type=int, default=0)
+    hz.add_argument("--seed", type=int, default=None, help="the simulator's seed for the walks "
+                    "(default: the config's sim.seed)")
+    hz.add_argument("--seeds", type=int, default=1, metavar="N", help="render every walk with "
+                    "N seeds from --seed on and pool them (one seed's figures flatter or "
+                    "slander: textures and noise differ)")
     hz.add_argument("--config", help="config file (default config/sim.yaml)")
     hz.add_argument("--json", action="store_true", help="print JSON instead of a table")
     hz.set_defaults(func=_eval_hazards)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -141,15 +141,17 @@ def scenario_measures(
 
 
 def evaluate_walk(
-    name: str, config: Config, *, seed: int = 0,
+    name: str, config: Config, *, seed: int | None = None,
     on_frame: Callable[[FrameResult, list[Any]], None] | None = None,
     recording: Path | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Walk one scenario through the pipeline; its measures and the raw material to pool.
 
-    With ``recording``, the frames (and their up vectors) come from that recorded walk of the
-    scenario (``wearaid record --scenario NAME``), played as fast as possible, instead of the
-    simulator: a replay scores exactly as the live run it recorded.
+    ``seed`` renders the walk with that seed of the simulator (textures, sensor and IMU noise;
+    ``config.sim.seed`` when None). With ``recording``, the frames (and their up vectors) come
+    from that recorded walk of the scenario (``wearaid record --scenario NAME``), played as
+    fast as possible, instead of the simulator: a replay scores exactly as the live run it
+    recorded.
     """
     from wearaid.capture.imu import open_replay_imu
     from wearaid.capture.replay import open_replay_camera
@@ -157,6 +159,8 @@ def evaluate_walk(
     from wearaid.sim.scenario import load_scenario
     from wearaid.sim.walker import expected_hazards_at
 
+    if seed is not None:
+        config = replace(config, sim=replace(config.sim, seed=seed))
     scenario = load_scenario(name)
     matches: list[_Match] = []
     tracks: dict[int, Hazard] = {}
@@ -196,6 +200,7 @@ def evaluate_walk(
     types = [str(e.type) for e in scenario.expect]
     measures = scenario_measures(len(types), types, min_distance, matches, tracks, minutes)
     measures["name"] = scenario.name
+    measures["seed"] = config.sim.seed
     matched = {m.track_id for m in matches}
     # Each false alarm as the walker first heard it: what, when, where.
     measures["false_alarm_tracks"] = [
@@ -243,27 +248,36 @@ def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def evaluate_hazards(
-    names: Sequence[str], config: Config, *, seed: int = 0,
+    names: Sequence[str], config: Config, *, seeds: Sequence[int | None] = (None,),
     progress: Callable[[dict[str, Any]], None] | None = None,
     overlay_dir: Path | None = None, recording: Path | None = None,
 ) -> dict[str, Any]:
-    """The JSON of ``wearaid eval hazards`` over scenario walks."""
+    """The JSON of ``wearaid eval hazards`` over scenario walks, each rendered with every
+    seed of ``seeds`` (None: the config's). With more than one seed, ``per_seed`` holds each
+    seed's overall measures and ``overall`` pools all the walks."""
     scenarios = []
     raws = []
-    for name in names:
-        on_frame = None
-        if overlay_dir is not None:
-            from wearaid.annotate import WalkOverlay
+    by_seed: dict[int, list[dict[str, Any]]] = {}
+    for seed in seeds:
+        for name in names:
+            on_frame = None
+            if overlay_dir is not None:
+                from wearaid.annotate import WalkOverlay
 
-            overlay = WalkOverlay(overlay_dir / name)
-            on_frame = overlay.add
-        measures, raw = evaluate_walk(name, config, seed=seed, on_frame=on_frame,
-                                      recording=recording)
-        scenarios.append(measures)
-        raws.append(raw)
-        if progress is not None:
-            progress(measures)
-    return {"scenarios": scenarios, "overall": pool(raws)}
+                folder = name if len(seeds) == 1 else f"{name}_seed{seed}"
+                overlay = WalkOverlay(overlay_dir / folder)
+                on_frame = overlay.add
+            measures, raw = evaluate_walk(name, config, seed=seed, on_frame=on_frame,
+                                          recording=recording)
+            scenarios.append(measures)
+            raws.append(raw)
+            by_seed.setdefault(measures["seed"], []).append(raw)
+            if progress is not None:
+                progress(measures)
+    report: dict[str, Any] = {"scenarios": scenarios, "overall": pool(raws)}
+    if len(by_seed) > 1:
+        report["per_seed"] = [{"seed": k, "overall": pool(v)} for k, v in by_seed.items()]
+    return report
 
 
 def hazards_in_frame(frame: LabelledFrame, config: Config) -> list[Observation]:
