@@ -135,6 +135,7 @@ hazards:
     merge_m: 0.6
     confirm_hits: 3
     confirm_hits_fall: 2
+    fall_fast_min_m: 0.08
     confirm_window: 6
     count_window: 9
     hold_s: 1.2

@@ -360,6 +360,19 @@ def test_falls_are_confirmed_sooner_and_noise_never() -> None:
     assert seen == []
 
 
+def test_a_shallow_fall_is_confirmed_like_any_hazard() -> None:
+    cfg = TrackingConfig()
+    assert cfg.fall_fast_min_m == 0.08 and cfg.confirm_hits_fall == 2 and cfg.confirm_hits == 3
+    # 5 cm down, 3.4 m ahead (a ramp's flat top, seen from its foot, can read so): two
+    # detections are not enough, a third confirms it.
+    shallow = [Observation(HazardType.STEP_DOWN, 0.0, 3.4 - 0.05 * i, -0.05, 1.0, 0.8)
+               for i in range(3)]
+    state, out = TrackerState(), []
+    for i, ob in enumerate(shallow):
+        state, out = update_tracks(state, [ob], i / 15, cfg)
+        assert bool(out) == (i == 2), (i, out)
+
+
 @pytest.mark.parametrize("name", ["curb_down", "box_obstacle"])
 def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
     from wearaid.evaluate.hazards import evaluate_walk

@@ -135,6 +135,10 @@ class TrackingConfig:
     confirm_hits_fall: int = param(2, help="detections that confirm a step down, stairs down "
                                    "or drop-off (a missed one is a fall: confirmed sooner)",
                                    min=1, max=100)
+    fall_fast_min_m: float = param(0.08, help="a fall confirmed sooner (confirm_hits_fall) "
+                                   "is at least this deep; a shallower one, which stereo noise "
+                                   "fakes more easily (a ramp's top seen 3 m away), is "
+                                   "confirmed like any hazard", unit="m", min=0.0, max=5.0)
     confirm_window: int = param(6, help="frames within which those detections must fall",
                                 min=1, max=200)
     count_window: int = param(9, help="a flight's reported step count is the best supported of its "

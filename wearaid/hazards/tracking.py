@@ -144,8 +144,7 @@ def update_tracks(
             first_seen_s=t_s, last_seen_s=t_s, last_update_s=t_s, hit_frames=(frame,),
             types=(ob.type,), riser_m=ob.riser_m, tread_m=ob.tread_m,
             step_counts=(ob.steps,) if ob.steps and ob.count_complete else (),
-            confirmed=(config.confirm_hits_fall if FAMILY[ob.type] == "down"
-                       else config.confirm_hits) <= 1,
+            confirmed=_hits_needed(FAMILY[ob.type], ob.height_m, config) <= 1,
         ))
         next_id += 1
     tracks = _merge_duplicates(tracks, config)
@@ -206,7 +205,7 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         if speed > cfg.max_speed_mps:
             vx, vz = vx * cfg.max_speed_mps / speed, vz * cfg.max_speed_mps / speed
     hits = (*(f for f in track.hit_frames if frame - f < cfg.confirm_window), frame)
-    needed = cfg.confirm_hits_fall if track.family == "down" else cfg.confirm_hits
+    needed = _hits_needed(track.family, track.height_m, cfg)
     confirmed = track.confirmed or len(hits) >= needed
     counts = track.step_counts
     if ob.steps and ob.count_complete:
@@ -221,6 +220,13 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
         step_counts=counts,
     )
+
+
+def _hits_needed(family: str, height_m: float, cfg: TrackingConfig) -> int:
+    """Detections that confirm a track: fewer for a fall of ``fall_fast_min_m`` or more."""
+    if family == "down" and abs(height_m) >= cfg.fall_fast_min_m:
+        return cfg.confirm_hits_fall
+    return cfg.confirm_hits
 
 
 def _commonest(counts: tuple[int, ...]) -> int | None:
