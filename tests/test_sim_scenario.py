@@ -98,7 +98,7 @@ def test_every_builtin_loads_with_a_description(name: str) -> None:
     scenario = load_scenario(name)
     assert scenario.name == name
     assert scenario.description
-    assert 6.0 <= scenario.walk.duration_s <= 10.0
+    assert 6.0 <= scenario.walk.duration_s <= 12.0  # stairs_up_6 walks on to its terrace's end
     hazard_free = {"flat_sidewalk", "ramp", "textured_plaza", "crosswalk"}
     assert (len(scenario.expect) == 0) == (name in hazard_free)
 
