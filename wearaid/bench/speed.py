@@ -28,7 +28,7 @@ import numpy as np
 
 from wearaid.bench.config import SpeedBenchConfig
 from wearaid.config import Config
-from wearaid.depth.stereo import resolve_num_disparities
+from wearaid.depth.stereo import DepthStage
 from wearaid.errors import ConfigError, WearaidError
 from wearaid.pipeline import STAGES
 from wearaid.schema import build, to_plain
@@ -280,8 +280,7 @@ def rig_disparities(config: Config) -> int:
     """The disparity range the depth stage searches for the simulated rig of ``config``."""
     from wearaid.sim.render import rig_calibration
 
-    calib = rig_calibration(config.sim)
-    return resolve_num_disparities(config.depth, float(calib.K1[0, 0]) * calib.baseline_m)
+    return DepthStage(rig_calibration(config.sim), config.depth).num_disparities
 
 
 def run_speed(

@@ -151,9 +151,8 @@ def _eval_hazards(args: argparse.Namespace) -> int:
                       f"{fa['bearing_deg']:+.0f} deg at {fa['first_reported_s']:.1f} s"
                       for fa in m.get("false_alarm_tracks", []))
         print(f"eval hazards: {m['name']} (seed {m['seed']}): recall {_fmt(m['recall'], 2)}, "
-              f"false alarms "
-              f"{m['false_alarms']}, first at {_fmt(m['first_detection_m'], 1)} m{fas}",
-              file=sys.stderr)
+              f"false alarms {m['false_alarms']}, first at {_fmt(m['first_detection_m'], 1)} m"
+              f"{fas}", file=sys.stderr)
 
     report: dict[str, Any] = {}
     if args.recording and len(names) != 1:
