@@ -310,6 +310,57 @@ def test_a_jump_to_the_next_tread_moves_a_track_not_its_velocity() -> None:
     assert before - out[0].distance_m > 0.3  # still closing at about 1 m/s
 
 
+def _flight_walk(steps: int = 4, tread: float = 0.3, speed: float = 0.8) -> list[
+        tuple[Hazard, float]]:
+    """A walk at ``speed`` up to and onto a counted flight up. From 1.5 m its first steps
+    leave the view: the nearest edge seen is one or two risers farther, with a partial count
+    and the height over a tread (as the rules see it); once on the flight, the next riser
+    ahead is the nearest edge. Each frame's reported hazard with the true nearest riser ahead
+    (one track throughout)."""
+    cfg = TrackingConfig()
+    state = TrackerState()
+    reports = []
+    ids = set()
+    for i in range(int(4.5 / speed * 15)):
+        t = i / 15
+        first = 3.5 - speed * t  # the first riser, body frame
+        ahead = [first + k * tread for k in range(steps) if first + k * tread > 0.0]
+        if not ahead:
+            break
+        seen = 0 if first >= 1.5 or len(ahead) < 3 else 1 + i % 2  # risers out of view
+        left = len(ahead) - seen  # risers from the one seen to the top
+        ob = Observation(HazardType.STAIRS_UP, 0.0, ahead[seen], 0.17 * left, 2.0, 0.8,
+                         steps=left, riser_m=0.17, tread_m=tread,
+                         count_complete=ahead[seen] >= 1.5)
+        state, out = update_tracks(state, [ob], t, cfg)
+        if out:
+            ids |= {h.track_id for h in out}
+            reports.append((out[0], ahead[0]))
+    assert len(ids) == 1
+    return reports
+
+
+def test_a_flight_ups_farther_risers_still_place_its_nearest_one() -> None:
+    """Before the fix, the track followed the farther edges: 1.2 m reported with the first
+    riser 0.5 m away. Now it keeps the first riser, the flight's count and its height."""
+    approach = [(h, truth) for h, truth in _flight_walk() if truth > 0.3]
+    assert len(approach) > 40
+    errors = [abs(h.distance_m - truth) for h, truth in approach]
+    assert max(errors) < 0.1, max(errors)
+    assert {h.steps for h, _ in approach} == {4}
+    assert min(h.height_m for h, _ in approach) > 0.6
+
+
+def test_a_flight_being_climbed_reports_its_next_riser() -> None:
+    """Once the walker's feet reach a riser, the next one (a tread on) is the nearest: the
+    track moves to it, riser by riser, and never past the last."""
+    reports = _flight_walk()
+    climbing = [(h, truth) for h, truth in reports if truth <= 0.3]
+    assert len(climbing) > 10
+    assert max(abs(h.distance_m - truth) for h, truth in climbing) < 0.15
+    assert max(h.distance_m for h, _ in climbing) < 0.45
+
+
 def test_an_edge_seen_at_either_end_is_one_track() -> None:
     # A step's edge across the corridor, its nearest point at one side, then the other (the
     # head turns): 1.1 m apart across, the same edge.

@@ -152,6 +152,11 @@ class TrackingConfig:
                                  max=1.0)
     max_speed_mps: float = param(2.5, help="fastest a hazard may seem to move (walker's pace "
                                  "plus head motion)", unit="m/s", min=0.1, max=20.0)
+    farther_edge_min: float = param(
+        0.5, help="a detection of a confirmed flight up more than this many treads beyond the "
+        "track is one of the flight's farther risers (its first steps have left the view): "
+        "it is taken a whole number of treads nearer, to the nearest riser, and its partial count "
+        "and height are ignored", min=0.1, max=5.0)
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,7 @@ class Track:
     tread_m: float | None = None
     confirmed: bool = False
     step_counts: tuple[int, ...] = ()  # the last complete step counts seen (count_window)
+    risers_passed: int = 0  # a flight up's risers the walker has climbed (its position is the next)
 
     @property
     def steps(self) -> int | None:
@@ -115,7 +116,7 @@ def update_tracks(
     Returns the new state and the confirmed hazards to report, nearest first.
     """
     frame = state.frame + 1
-    tracks = [_predict(tr, t_s) for tr in state.tracks]
+    tracks = [_climbed(_predict(tr, t_s)) for tr in state.tracks]
     used: set[int] = set()
     next_id = state.next_id
     # Greedy association, nearest pairs first.
@@ -124,17 +125,18 @@ def update_tracks(
         for ti, tr in enumerate(tracks):
             if FAMILY[ob.type] != tr.family:
                 continue
-            d = _gap(ob.x_m, ob.z_m, ob.extent_m, tr.x_m, tr.z_m, tr.extent_m)
-            if d <= config.gate_m + config.gate_per_m * ob.distance_m:
-                pairs.append((d, oi, ti))
-    pairs.sort()
+            seen = _nearest_riser(tr, ob, config)
+            d = _gap(seen.x_m, seen.z_m, seen.extent_m, tr.x_m, tr.z_m, tr.extent_m)
+            if d <= config.gate_m + config.gate_per_m * seen.distance_m:
+                pairs.append((d, oi, ti, seen))
+    pairs.sort(key=lambda p: p[:3])
     matched_obs: set[int] = set()
-    for _, oi, ti in pairs:
+    for _, oi, ti, seen in pairs:
         if oi in matched_obs or ti in used:
             continue
         matched_obs.add(oi)
         used.add(ti)
-        tracks[ti] = _absorb(tracks[ti], observations[oi], t_s, frame, config)
+        tracks[ti] = _absorb(tracks[ti], seen, t_s, frame, config)
     for oi, ob in enumerate(observations):
         if oi in matched_obs:
             continue
@@ -220,6 +222,40 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
         step_counts=counts,
     )
+
+
+def _flight_up(track: Track) -> bool:
+    return track.confirmed and track.family == "up" and track.type is HazardType.STAIRS_UP
+
+
+def _climbed(track: Track) -> Track:
+    """A counted flight up whose nearest riser has reached the walker's feet: the walker is
+    climbing it, and its next riser, one tread on, is now the nearest (until the last)."""
+    if not (_flight_up(track) and track.tread_m and track.steps and track.z_m <= 0.0
+            and track.risers_passed + 1 < track.steps):
+        return track
+    return replace(track, z_m=track.z_m + track.tread_m, risers_passed=track.risers_passed + 1)
+
+
+def _nearest_riser(track: Track, ob: Observation, cfg: TrackingConfig) -> Observation:
+    """``ob`` as a sighting of ``track``'s nearest riser.
+
+    In the last metre and a half before a flight up its first steps leave the eyepiece's view
+    (and the ground tracking may take a tread for the ground): the nearest edge seen is then
+    a farther riser of the same flight, a whole number of treads beyond the nearest, with a
+    partial count and a height over a tread. Taken back by that many treads, it still tells
+    where the nearest riser is; its count and height tell nothing. Any other detection is
+    returned as it is.
+    """
+    if not (_flight_up(track) and track.tread_m and track.z_m > 0.0):
+        return ob
+    treads = (ob.z_m - track.z_m) / track.tread_m
+    k = round(treads)
+    ahead = track.steps - 1 - track.risers_passed if track.steps else None
+    if treads < cfg.farther_edge_min or (ahead is not None and k > ahead):
+        return ob
+    return replace(ob, z_m=ob.z_m - max(k, 1) * track.tread_m, height_m=track.height_m,
+                   steps=None, riser_m=None, tread_m=None, count_complete=False)
 
 
 def _hits_needed(family: str, height_m: float, cfg: TrackingConfig) -> int:
