@@ -35,7 +35,7 @@ imu:
   backend: none
 
 sim:
-  rig: {width_px: 320, height_px: 240, hfov_deg: 66.0, baseline_m: 0.12, fps: 15.0}
+  rig: {width_px: 640, height_px: 480, hfov_deg: 66.0, baseline_m: 0.12, fps: 15.0}
   camera_height_m: 1.65
   pitch_deg: 30.0
   seed: 0
@@ -63,6 +63,9 @@ depth:
   dither_px: 0.5               # two matches half a pixel apart, averaged (cancels pixel locking)
   dither_agreement_px: 1.0
   mode: sgbm_3way
+  process_width_px: 320        # a 640x480 pair is matched at 320x240, and fine_rows of it (the next
+  fine_rows: [0.45, 1.0]       #   1-3 m) again at 640x480, folded in; 0: at the camera's own size
+  fine_nearest_m: 1.0
   min_range_m: 0.3
   max_range_m: 6.0
 

@@ -61,6 +61,24 @@ class DepthConfig:
         unit="px", min=0.0, max=16.0,
     )
     mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
+    process_width_px: int = param(
+        320, help="clouds are made about this wide: a wider camera's rectified pair is matched "
+        "at 1/k of its size (k the whole ratio of the widths, at least 1), and fine_rows of it "
+        "again at its full size; 0 matches every camera at its own size", unit="px", min=0,
+        max=4096,
+    )
+    fine_rows: tuple[float, float] = param(
+        (0.45, 1.0), help="with process_width_px reducing the pair: the rows (fractions of the "
+        "image height, from the top) matched again at the camera's full size and folded into "
+        "the cloud (the median of each k x k block). A head-worn camera sees the next 1-3 m "
+        "there, where the treads of a flight down are strips a few rows tall that a reduced "
+        "match blends into one slope; [0, 0] none", min=0.0, max=1.0,
+    )
+    fine_nearest_m: float = param(
+        1.0, help="the nearest point the full-size match of fine_rows reaches (its search "
+        "range follows; where the reduced match found a nearer point, that point stays)",
+        unit="m", min=0.1, max=10.0,
+    )
     min_range_m: float = param(
         0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0
     )
@@ -77,6 +95,11 @@ class DepthConfig:
             raise ValueError(f"block_size: expected an odd number, got {self.block_size!r}")
         if self.mode not in ("sgbm", "hh", "sgbm_3way"):
             raise ValueError(f"mode: expected 'sgbm', 'hh' or 'sgbm_3way', got {self.mode!r}")
+        if self.fine_rows[1] < self.fine_rows[0]:
+            raise ValueError(
+                "fine_rows: expected [top, bottom] with top <= bottom, got "
+                f"{list(self.fine_rows)!r}"
+            )
         if self.max_range_m <= self.min_range_m:
             raise ValueError(
                 f"max_range_m: expected more than min_range_m ({self.min_range_m!r}), "

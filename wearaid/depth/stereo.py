@@ -52,17 +52,53 @@ def resolve_num_disparities(config: DepthConfig, fb_px_m: float) -> int:
     return int(min(MAX_AUTO_DISPARITIES, 16 * max(1, int(np.ceil(needed / 16 - 1e-9)))))
 
 
+def _block_median(
+    image: NDArray[np.float32], k: int
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """The median of the known values of each k x k block, and how many there are (NaN where
+    none). A sort per block: NaN sorts last, so the known values lead."""
+    rows, cols = image.shape[0] // k, image.shape[1] // k
+    blocks = image.reshape(rows, k, cols, k).transpose(0, 2, 1, 3).reshape(rows, cols, k * k)
+    ordered = np.sort(blocks, axis=2)
+    count = np.isfinite(blocks).sum(axis=2)
+    lo = np.maximum(count - 1, 0) // 2
+    hi = np.maximum(count, 1) // 2
+    low = np.take_along_axis(ordered, lo[..., None], 2)[..., 0]
+    high = np.take_along_axis(ordered, hi[..., None], 2)[..., 0]
+    median = 0.5 * (low + high)
+    median[count == 0] = np.nan
+    return median.astype(np.float32), count
+
+
+def _sgbm(config: DepthConfig, num_disparities: int) -> Any:
+    bs = config.block_size
+    return cv2.StereoSGBM.create(
+        minDisparity=config.min_disparity,
+        numDisparities=num_disparities,
+        blockSize=bs,
+        P1=config.p1_per_channel * bs * bs,
+        P2=config.p2_per_channel * bs * bs,
+        disp12MaxDiff=config.disp12_max_diff,
+        preFilterCap=config.pre_filter_cap,
+        uniquenessRatio=config.uniqueness_ratio,
+        speckleWindowSize=config.speckle_window_size,
+        speckleRange=config.speckle_range,
+        mode=_SGBM_MODES[config.mode],
+    )
+
+
 @dataclass(frozen=True)
 class DepthResult:
     """The depth stage's output for one frame.
 
     Attributes
     ----------
-    points : (H, W, 3) float32, camera frame (x right, y down, z forward), metres, NaN unknown
+    points : (H, W, 3) float32, camera frame (x right, y down, z forward), metres, NaN unknown;
+        H x W is the camera's size, or 1/k of it (``depth.process_width_px``)
     disparity : (H, W) float32, pixels, NaN where invalid
     K : (3, 3) float64, intrinsics of the rectified left image the points index
     baseline_m : the rectified baseline
-    left : (H, W) uint8, the rectified left image
+    left : (H, W) uint8, the rectified left image at the cloud's size
     timings_ms : stage name to milliseconds (rectify, disparity, cloud)
     """
 
@@ -120,23 +156,35 @@ class DepthStage:
             self._maps = (np.asarray(m1x), np.asarray(m1y), np.asarray(m2x), np.asarray(m2y))
             K = np.asarray(P1[:3, :3], dtype=np.float64)
             baseline = float(-P2[0, 3] / P2[0, 0])
+        # A pair wider than the process width is matched at 1/factor of its size; the cloud,
+        # its intrinsics and its disparities are then those of the reduced image.
+        self.factor = (max(1, round(width / config.process_width_px))
+                       if config.process_width_px else 1)
+        k = self.factor
+        self.size = (width // k, height // k)
+        self.K_native = K
+        if k > 1:
+            K = K.copy()
+            K[0, 0] /= k
+            K[1, 1] /= k
+            K[0, 2] = (K[0, 2] + 0.5) / k - 0.5  # pixel centres: block k x k's centre
+            K[1, 2] = (K[1, 2] + 0.5) / k - 0.5
         self.K = K
         self.baseline_m = baseline
         self.num_disparities = resolve_num_disparities(config, float(K[0, 0]) * baseline)
-        bs = config.block_size
-        self._matcher = cv2.StereoSGBM.create(
-            minDisparity=config.min_disparity,
-            numDisparities=self.num_disparities,
-            blockSize=bs,
-            P1=config.p1_per_channel * bs * bs,
-            P2=config.p2_per_channel * bs * bs,
-            disp12MaxDiff=config.disp12_max_diff,
-            preFilterCap=config.pre_filter_cap,
-            uniquenessRatio=config.uniqueness_ratio,
-            speckleWindowSize=config.speckle_window_size,
-            speckleRange=config.speckle_range,
-            mode=_SGBM_MODES[config.mode],
+        self._matcher = _sgbm(config, self.num_disparities)
+        # The rows matched again at full size (native rows, whole blocks), and their range.
+        top, bottom = (round(f * self.size[1]) * k for f in config.fine_rows)
+        self.fine_rows = (top, bottom) if k > 1 and bottom > top else None
+        fine_fb = float(self.K_native[0, 0]) * baseline
+        self.fine_num_disparities = min(
+            MAX_AUTO_DISPARITIES,
+            16 * max(1, int(np.ceil((fine_fb / config.fine_nearest_m - config.min_disparity)
+                                    / 16 - 1e-9))),
         )
+        self._fine_matcher = (_sgbm(config, self.fine_num_disparities)
+                              if self.fine_rows else None)
+        width, height = self.size
         u = (np.arange(width, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0])
         v = (np.arange(height, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1])
         self._ray_x = np.broadcast_to(u[None, :], (height, width))
@@ -157,15 +205,16 @@ class DepthStage:
             np.asarray(cv2.remap(right, m2x, m2y, cv2.INTER_LINEAR), dtype=np.uint8),
         )
 
-    def _match(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+    def _match(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
+               matcher: Any = None) -> NDArray[np.float32]:
         """One SGBM match in pixels, NaN where it failed."""
-        raw = np.asarray(self._matcher.compute(left, right))
+        raw = np.asarray((matcher or self._matcher).compute(left, right))
         disp = raw.astype(np.float32) * np.float32(1.0 / 16.0)
         disp[raw <= self.config.min_disparity * 16] = np.nan
         return disp
 
     def _dithered_match(
-        self, left: NDArray[np.uint8], right: NDArray[np.uint8]
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8], matcher: Any = None
     ) -> NDArray[np.float32]:
         """The mean of two matches whose disparities are offset by ``dither_px``.
 
@@ -177,18 +226,20 @@ class DepthStage:
         Where the runs disagree by more than ``dither_agreement_px`` the pixel is unknown.
         """
         q = self.config.dither_px / 4.0
-        a = self._match(_shift(left, q), _shift(right, -q)) - np.float32(2 * q)
-        b = self._match(_shift(left, -q), _shift(right, q)) + np.float32(2 * q)
+        a = self._match(_shift(left, q), _shift(right, -q), matcher) - np.float32(2 * q)
+        b = self._match(_shift(left, -q), _shift(right, q), matcher) + np.float32(2 * q)
         with np.errstate(invalid="ignore"):
             agree = np.abs(a - b) <= self.config.dither_agreement_px
         return np.where(agree, 0.5 * (a + b), np.nan).astype(np.float32)
 
-    def disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
-        """Disparity in pixels of a rectified pair, NaN where matching failed."""
+    def disparity(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
+                  matcher: Any = None) -> NDArray[np.float32]:
+        """Disparity in pixels of a rectified pair at its own size, NaN where matching
+        failed (``matcher``: another search range than the cloud's)."""
         if self.config.dither_px > 0:
-            disp = self._dithered_match(left, right)
+            disp = self._dithered_match(left, right, matcher)
         else:
-            disp = self._match(left, right)
+            disp = self._match(left, right, matcher)
         # The matching window hangs over the image's top and bottom there: no real match.
         border = self.config.block_size // 2 + self.config.border_margin_px
         disp[:border] = np.nan
@@ -199,6 +250,48 @@ class DepthStage:
             size = (self.config.block_size, self.config.block_size)
             texture = np.asarray(cv2.boxFilter(grad, -1, size))
             disp[texture < self.config.texture_threshold] = np.nan
+        return disp
+
+    def reduce(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """A rectified image at the cloud's size (area-averaged; itself when not reduced)."""
+        if self.factor == 1:
+            return image
+        return np.asarray(cv2.resize(image[: self.size[1] * self.factor,
+                                           : self.size[0] * self.factor],
+                                     self.size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+
+    def sample(self, image: NDArray[Any]) -> NDArray[Any]:
+        """A per-pixel map of the camera's size (truth: labels, plane ids, depth) on the cloud's
+        grid: each k x k block's pixel nearest its centre (nothing averaged across an edge)."""
+        k = self.factor
+        if k == 1:
+            return image
+        return image[k // 2 :: k, k // 2 :: k][: self.size[1], : self.size[0]]
+
+    def match(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """The cloud's disparity (pixels of the cloud's grid) of a rectified pair: matched at
+        the cloud's size, with ``fine_rows`` matched again at full size and folded in."""
+        disp = self.disparity(self.reduce(left), self.reduce(right))
+        if self.fine_rows is None:
+            return disp
+        k = self.factor
+        top, bottom = self.fine_rows
+        margin = self.config.block_size // 2 + self.config.border_margin_px
+        a, b = max(0, top - margin), min(left.shape[0], bottom + margin)
+        fine = self.disparity(left[a:b], right[a:b], self._fine_matcher)
+        if a > 0:  # the band's own top rows had no window above them; the cut does
+            fine = fine[top - a:]
+        if b < left.shape[0]:
+            fine = fine[: bottom - top]
+        rows, cols = (bottom - top) // k, self.size[0]
+        folded, count = _block_median(fine[: rows * k, : cols * k], k)
+        band = disp[top // k: top // k + rows]
+        # Where the reduced match found a point nearer than the full-size search reaches, the
+        # full-size one can only be wrong there.
+        reach = (self.fine_num_disparities - 1) / k
+        with np.errstate(invalid="ignore"):
+            use = (count * 2 >= k * k) & ~(band >= reach)
+        band[use] = folded[use] / np.float32(k)
         return disp
 
     def reproject(self, disparity: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -217,7 +310,7 @@ class DepthStage:
         t0 = time.perf_counter()
         rl, rr = self.rectify(left, right)
         t1 = time.perf_counter()
-        disp = self.disparity(rl, rr)
+        disp = self.match(rl, rr)
         t2 = time.perf_counter()
         points = self.reproject(disp)
         t3 = time.perf_counter()
@@ -226,7 +319,7 @@ class DepthStage:
             disparity=disp,
             K=self.K,
             baseline_m=self.baseline_m,
-            left=rl,
+            left=self.reduce(rl),
             timings_ms={
                 "rectify": (t1 - t0) * 1e3,
                 "disparity": (t2 - t1) * 1e3,

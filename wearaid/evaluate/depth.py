@@ -102,9 +102,10 @@ def _real_pair(
     calib = StereoCalibration(size, K, np.zeros(5), K.copy(), np.zeros(5), np.eye(3),
                               np.array([-baseline_m, 0.0, 0.0]), rectified=True)
     # A fixed range at these scales (the scenes' nearest points fit in 64 px), as when these
-    # figures were first measured: the automatic one would search for points 0.47 m away.
+    # figures were first measured: the automatic one would search for points 0.47 m away. The
+    # pair is scaled here already, and matched at that size.
     depth_cfg = replace(config.depth, max_range_m=100.0,
-                        num_disparities=config.depth.num_disparities or 64)
+                        num_disparities=config.depth.num_disparities or 64, process_width_px=0)
     stage = DepthStage(calib, depth_cfg)
     disp = stage.disparity(small_l, small_r)
     entry = score_disparity(disp, truth.astype(np.float64) * scale, f * baseline_m,
@@ -155,9 +156,9 @@ def evaluate_depth(
         frames = []
         for frac in (0.1, 0.5, 0.9):
             rendered = renderer.render(scenario.walk.duration_s * frac, seed)
-            disp = stage.disparity(*stage.rectify(rendered.left, rendered.right))
+            disp = stage.match(*stage.rectify(rendered.left, rendered.right))
             with np.errstate(divide="ignore", invalid="ignore"):
-                truth = fb / rendered.depth.astype(np.float64)
+                truth = fb / stage.sample(rendered.depth).astype(np.float64)
             truth[~np.isfinite(truth)] = np.nan
             frames.append(score_disparity(disp, truth, fb))
         pooled = _pool(frames)

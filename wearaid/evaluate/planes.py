@@ -87,7 +87,15 @@ def frame_from_file(path: Path, config: Config) -> EvalFrame:
             D2=np.zeros(5), R=np.eye(3), T=np.array([-frame.baseline_m, 0.0, 0.0]),
             rectified=True,
         )
-        points = DepthStage(calib, config.depth).process(frame.left, frame.right).points
+        stage = DepthStage(calib, config.depth)
+        depth = stage.process(frame.left, frame.right)
+        # The cloud may be smaller than the pair (depth.process_width_px): truth follows it.
+        return EvalFrame(
+            name=frame.name, points=depth.points, labels=stage.sample(frame.labels),
+            up=frame.up, K=depth.K, image=depth.left,
+            camera_height_m=config.sim.camera_height_m,
+            truth_planes=None if frame.planes is None else stage.sample(frame.planes),
+        )
     return EvalFrame(
         name=frame.name, points=points, labels=frame.labels, up=frame.up, K=frame.K,
         image=frame.left, camera_height_m=config.sim.camera_height_m,
@@ -113,10 +121,11 @@ def scenario_frames(
             depth = stage.process(rendered.left, rendered.right)
             height = float(rendered.world_from_camera[1, 3]) - scenario.ground.height_m
             yield EvalFrame(
-                name=f"{scenario.name}@{t:.1f}s", points=depth.points, labels=rendered.labels,
-                up=rendered.up_imu, K=depth.K, image=rendered.left,
-                camera_height_m=height, truth_planes=rendered.planes,
-                truth_depth=rendered.depth, up_true=rendered.up_true,
+                name=f"{scenario.name}@{t:.1f}s", points=depth.points,
+                labels=stage.sample(rendered.labels), up=rendered.up_imu, K=depth.K,
+                image=depth.left, camera_height_m=height,
+                truth_planes=stage.sample(rendered.planes),
+                truth_depth=stage.sample(rendered.depth), up_true=rendered.up_true,
             )
 
 

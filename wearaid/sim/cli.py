@@ -13,7 +13,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -21,6 +21,9 @@ from numpy.typing import NDArray
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.errors import ConfigError, DataError
+
+if TYPE_CHECKING:
+    from wearaid.depth.stereo import DepthResult, DepthStage
 
 #: Preview colours (BGR) of the labels: horizontal red, vertical blue, other green.
 _LABEL_BGR = {
@@ -69,35 +72,40 @@ def depth_preview(depth: NDArray[np.float32]) -> NDArray[np.uint8]:
 
 
 def write_frame(
-    out_dir: Path, stem: str, frame: Any, points: NDArray[np.float32], K: NDArray[np.float64]
-) -> Path:
-    """Write one labelled frame (.npz) and its PNG previews; return the .npz path."""
+    out_dir: Path, stem: str, frame: Any, stage: DepthStage
+) -> tuple[Path, DepthResult]:
+    """Write one labelled frame (.npz) and its PNG previews, at the size of the cloud that
+    ``stage`` (a DepthStage) makes of it (a reduced pair's truth sampled on the cloud's grid);
+    return the .npz path and the depth result."""
+    result = stage.process(frame.left, frame.right)
+    left, right = result.left, stage.reduce(stage.rectify(frame.left, frame.right)[1])
+    depth, labels = stage.sample(frame.depth), stage.sample(frame.labels)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{stem}.npz"
     np.savez_compressed(
         path,
-        left=frame.left,
-        right=frame.right,
-        points=points,
-        depth=frame.depth,
-        labels=frame.labels,
-        planes=frame.planes,
+        left=left,
+        right=right,
+        points=result.points,
+        depth=depth,
+        labels=labels,
+        planes=stage.sample(frame.planes),
         up=frame.up_imu,
         up_true=frame.up_true,
-        K=K,
+        K=result.K,
         world_from_camera=frame.world_from_camera,
     )
     previews = {
-        "left": frame.left,
-        "right": frame.right,
-        "labels": labels_preview(frame.labels),
-        "depth": depth_preview(frame.depth),
+        "left": left,
+        "right": right,
+        "labels": labels_preview(labels),
+        "depth": depth_preview(depth),
     }
     for name, image in previews.items():
         target = out_dir / f"{stem}_{name}.png"
         if not cv2.imwrite(str(target), image):
             raise DataError(f"{target}: cannot write the {name} preview")
-    return path
+    return path, result
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -116,11 +124,8 @@ def _render(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     frame = render_frame(scenario, args.time, config.sim, seed)
     t1 = time.perf_counter()
-    calibration = rig_calibration(config.sim)
-    result = DepthStage(calibration, config.depth).process(frame.left, frame.right)
-    path = write_frame(
-        Path(args.out), f"{scenario.name}_t{args.time:.2f}", frame, result.points, result.K
-    )
+    stage = DepthStage(rig_calibration(config.sim), config.depth)
+    path, result = write_frame(Path(args.out), f"{scenario.name}_t{args.time:.2f}", frame, stage)
     valid = float(np.isfinite(result.points[..., 2]).mean())
     print(f"{path}  (rendered in {(t1 - t0) * 1e3:.0f} ms, depth valid {valid:.1%})")
     return 0
@@ -148,10 +153,7 @@ def _walk(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         frame = render_frame(scenario, t, sim, seed)
         render_ms.append((time.perf_counter() - t0) * 1e3)
-        result = stage.process(frame.left, frame.right)
-        path = write_frame(
-            Path(args.out), f"{scenario.name}_f{index:04d}", frame, result.points, result.K
-        )
+        path, result = write_frame(Path(args.out), f"{scenario.name}_f{index:04d}", frame, stage)
         hazards = expected_hazards_at(scenario, t, sim)
         nearest = min(hazards, key=lambda h: h.distance_m, default=None)
         rows.append(
