@@ -35,7 +35,7 @@ imu:
   backend: none
 
 sim:
-  rig: {width_px: 640, height_px: 480, hfov_deg: 66.0, baseline_m: 0.12, fps: 15.0}
+  rig: {width_px: 320, height_px: 240, hfov_deg: 66.0, baseline_m: 0.12, fps: 15.0}
   camera_height_m: 1.65
   pitch_deg: 30.0
   seed: 0

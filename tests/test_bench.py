@@ -116,11 +116,16 @@ def test_config_at_scales_the_disparity_range_with_the_width() -> None:
     assert rig_disparities(config) == 64
     vga = config_at(config, 640, 480)
     assert (vga.sim.rig.width_px, vga.sim.rig.height_px) == (640, 480)
-    assert rig_disparities(vga) == 128
+    # a 640 px pair is matched at 320 px (depth.process_width_px): the same 64 px there
+    assert config.depth.process_width_px == 320 and rig_disparities(vga) == 64
+    native = replace(config, depth=replace(config.depth, process_width_px=0))
+    assert rig_disparities(config_at(native, 640, 480)) == 128
     assert rig_disparities(config_at(config, 200, 150)) == 48  # 40 rounded up to a multiple of 16
-    # An explicit range is scaled with the width.
+    # An explicit range is scaled with the width of the cloud.
     fixed = replace(config, depth=replace(config.depth, num_disparities=64))
-    assert config_at(fixed, 640, 480).depth.num_disparities == 128
+    assert config_at(fixed, 640, 480).depth.num_disparities == 64
+    fixed_native = replace(fixed, depth=replace(fixed.depth, process_width_px=0))
+    assert config_at(fixed_native, 640, 480).depth.num_disparities == 128
     assert config_at(fixed, 200, 150).depth.num_disparities == 48
     assert config_at(config, 320, 240).depth == config.depth
     # nothing else changes

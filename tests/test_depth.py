@@ -202,3 +202,84 @@ def test_automatic_disparity_range_rejects_a_degenerate_calibration() -> None:
         resolve_num_disparities(CONFIG.depth, 0.0)
     assert resolve_num_disparities(CONFIG.depth, 1000.0) == 256  # capped
     assert resolve_num_disparities(replace(CONFIG.depth, num_disparities=32), 1000.0) == 32
+
+
+def _wide_pair(shift_px: int, size: tuple[int, int] = (640, 480)) -> tuple[np.ndarray, np.ndarray]:
+    """A random texture ``shift_px`` apart in a pair of ``size``: a wall parallel to the image."""
+    import cv2
+
+    rng = np.random.default_rng(5)
+    wide = rng.integers(0, 256, (size[1], size[0] + shift_px), dtype=np.uint8)
+    wide = np.asarray(cv2.GaussianBlur(wide, (3, 3), 0.8), dtype=np.uint8)
+    return wide[:, : size[0]].copy(), wide[:, shift_px:].copy()
+
+
+def test_a_wide_pair_makes_a_reduced_cloud_with_its_near_rows_at_full_size() -> None:
+    """A 640x480 camera with process_width_px 320: a 320x240 cloud whose intrinsics are the
+    camera's halved (pixel centres kept), the fine rows matched at 640x480. A wall 40 px apart
+    at full size is 20 px apart in the cloud, in the reduced rows and the fine rows alike."""
+    calib = StereoCalibration.ideal(640, 480, 66.0, 0.12)
+    stage = DepthStage(calib, CONFIG.depth)
+    assert CONFIG.depth.process_width_px == 320 and CONFIG.depth.fine_rows == (0.45, 1.0)
+    assert stage.factor == 2 and stage.size == (320, 240)
+    assert stage.K[0, 0] == pytest.approx(calib.K1[0, 0] / 2)
+    assert stage.K[0, 2] == pytest.approx((calib.K1[0, 2] + 0.5) / 2 - 0.5)
+    assert stage.fine_rows == (216, 480)  # 0.45 of 240 rows, in full-size rows
+    # the fine search reaches fine_nearest_m (1 m): 493 px x 0.12 m / 1 m = 59 px -> 64
+    assert stage.fine_num_disparities == 64
+    left, right = _wide_pair(40)
+    result = stage.process(left, right)
+    assert result.points.shape == (240, 320, 3) and result.left.shape == (240, 320)
+    disp = result.disparity
+    for rows in (slice(20, 100), slice(120, 220)):  # reduced, then fine rows
+        inner = disp[rows, 60:300]
+        assert np.mean(np.isfinite(inner)) > 0.9
+        assert abs(float(np.nanmedian(inner)) - 20.0) < 0.1
+
+
+def test_the_fine_rows_leave_a_point_nearer_than_their_reach_to_the_reduced_match() -> None:
+    """A wall 100 px apart at full size is beyond the fine rows' 64 px search (it would be a
+    false far match there) but within the reduced match's 64 px (50 px): it stays 50 px."""
+    stage = DepthStage(StereoCalibration.ideal(640, 480, 66.0, 0.12), CONFIG.depth)
+    left, right = _wide_pair(100)
+    disp = stage.process(left, right).disparity
+    inner = disp[120:220, 80:300]
+    assert np.mean(np.isfinite(inner)) > 0.9
+    assert abs(float(np.nanmedian(inner)) - 50.0) < 0.2
+    assert float(np.nanpercentile(np.abs(inner - 50.0), 99)) < 1.0
+
+
+def test_block_median_takes_only_known_values() -> None:
+    from wearaid.depth.stereo import _block_median
+
+    image = np.array([[1, 2, 5, np.nan, np.nan, np.nan],
+                      [3, 4, np.nan, np.nan, np.nan, 7]], dtype=np.float32)
+    median, count = _block_median(image, 2)
+    assert count.tolist() == [[4, 1, 1]]
+    assert median[0, :2].tolist() == [2.5, 5.0] and median[0, 2] == 7.0
+
+
+def test_the_fine_rows_measure_a_flight_downs_treads_better() -> None:
+    """stairs_down 1.6 m before its edge, on the 640x480 eyepiece (config/sim640.yaml): on the
+    level pixels of the fine rows (the near ground and the treads beyond the edge) the median
+    depth error with those rows at full size, against the reduced match alone (measured 0.018
+    and 0.027 m)."""
+    from wearaid.sim.render import renderer_for, rig_calibration
+    from wearaid.sim.scenario import load_scenario
+
+    config = load_config(CONFIG_DIR / "sim640.yaml")
+    rendered = renderer_for(load_scenario("stairs_down"), config.sim).render(5.0, 0)
+    error = {}
+    for name, rows in (("fine", config.depth.fine_rows), ("reduced", (0.0, 0.0))):
+        stage = DepthStage(rig_calibration(config.sim), replace(config.depth, fine_rows=rows))
+        z = stage.process(rendered.left, rendered.right).points[..., 2]
+        truth, labels = stage.sample(rendered.depth), stage.sample(rendered.labels)
+        ok = np.isfinite(z) & np.isfinite(truth) & (labels == 1)
+        ok[: int(0.45 * z.shape[0])] = False
+        error[name] = float(np.median(np.abs(z[ok] - truth[ok])))
+    assert error["fine"] < 0.85 * error["reduced"], error
+
+
+def test_fine_rows_must_run_top_to_bottom() -> None:
+    with pytest.raises(ValueError, match=r"fine_rows: expected \[top, bottom\].*\[0.8, 0.2\]"):
+        replace(CONFIG.depth, fine_rows=(0.8, 0.2))

@@ -70,13 +70,21 @@ def parse_resolution(text: str) -> tuple[int, int]:
 def config_at(config: Config, width_px: int, height_px: int) -> Config:
     """``config`` with the simulated rig at another resolution, seeing the same near range.
 
-    The disparity of a point scales with the image width (same field of view and baseline),
-    so ``depth.num_disparities`` is scaled by ``width_px / sim.rig.width_px`` and rounded up to
-    a multiple of 16 (64 at 320 px becomes 128 at 640 px): the nearest point matched stays as
-    near.
+    The disparity of a point scales with the width of the image matched (same field of view
+    and baseline), so an explicit ``depth.num_disparities`` is scaled by the ratio of the
+    clouds' widths (the camera's, or 1/k of it with ``depth.process_width_px``) and rounded up
+    to a multiple of 16 (64 at 320 px becomes 48 at 200 px; a 640 px camera's cloud is 320 px
+    wide, so it stays 64): the nearest point matched stays as near.
     """
     rig = config.sim.rig
-    scale = width_px / rig.width_px
+    # The cloud's width, not the camera's, sets the reduced match's disparities: a pair wider
+    # than depth.process_width_px is matched at 1/k of its size.
+    pw = config.depth.process_width_px
+
+    def cloud_width(width: int) -> float:
+        return width / max(1, round(width / pw)) if pw else width
+
+    scale = cloud_width(width_px) / cloud_width(rig.width_px)
     # An automatic range (0) follows the rig's focal length by itself.
     num_disparities = (16 * max(1, math.ceil(config.depth.num_disparities * scale / 16))
                        if config.depth.num_disparities else 0)

@@ -9,11 +9,12 @@ from wearaid.schema import param
 
 @dataclass(frozen=True)
 class SimRigConfig:
-    """The simulated stereo camera: by default a 640x480 head with a Bumblebee's field of view
-    and baseline (the depth stage matches it at 320x240, with its near rows at full size)."""
+    """The simulated stereo camera (Bumblebee-like by default; config/sim640.yaml: a 640x480
+    head, which the depth stage matches at depth.process_width_px with its near rows at full
+    size)."""
 
-    width_px: int = param(640, help="image width", unit="px", min=64, max=4096)
-    height_px: int = param(480, help="image height", unit="px", min=48, max=4096)
+    width_px: int = param(320, help="image width", unit="px", min=64, max=4096)
+    height_px: int = param(240, help="image height", unit="px", min=48, max=4096)
     hfov_deg: float = param(66.0, help="horizontal field of view", unit="deg", min=20.0, max=150.0)
     baseline_m: float = param(
         0.12,
