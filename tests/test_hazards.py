@@ -440,6 +440,22 @@ def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
         assert 0.0 <= fa["first_reported_s"] <= 10.0 and fa["distance_m"] > 0.0
 
 
+def test_the_640_eyepiece_counts_a_flight_down() -> None:
+    """stairs_down (three 19 cm risers, 28 cm treads) walked with the 640x480 eyepiece
+    (config/sim640.yaml: matched at 320x240, its near rows at 640x480): reported early as a
+    fall and counted right, 3 steps. At 320x240 it is a drop-off without a count at every seed
+    (README): its treads, seen past the nosings, are too few rows."""
+    from wearaid.evaluate.hazards import evaluate_walk
+
+    config = load_config(CONFIG_DIR / "sim640.yaml")
+    assert (config.sim.rig.width_px, config.depth.process_width_px) == (640, 320)
+    measures, _ = evaluate_walk("stairs_down", config, seed=1)
+    assert measures["recall"] == 1.0
+    assert measures["first_detection_m"] >= 3.0
+    assert measures["stair_count_exact"] == 1.0
+    assert measures["false_alarms"] == 0
+
+
 def test_hazard_free_walk_stays_silent_with_two_seeds() -> None:
     from wearaid.evaluate.hazards import evaluate_hazards
 
