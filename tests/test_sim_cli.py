@@ -67,6 +67,36 @@ def test_render_writes_the_labelled_frame_and_previews(
     assert "curb_down_t1.50.npz" in capsys.readouterr().out
 
 
+def test_a_wide_rig_writes_its_frame_at_the_clouds_size(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A 320x240 rig matched at 160 px wide (depth.process_width_px): the frame file holds
+    the reduced pair, the cloud, its intrinsics and the truth sampled on the cloud's grid, so
+    that `eval planes` scores it like any frame."""
+    config = tmp_path / "wide.yaml"
+    config.write_text(yaml.safe_dump({
+        "camera": {"backend": "sim"}, "imu": {"backend": "sim"},
+        "sim": {"rig": {"width_px": 320, "height_px": 240, "fps": 5.0}},
+        "depth": {"process_width_px": 160},
+    }), encoding="utf-8")
+    out = tmp_path / "frame"
+    assert main(["sim", "render", "curb_down", "--time", "1.5", "--out", str(out),
+                 "--config", str(config)]) == 0
+    frame = np.load(out / "curb_down_t1.50.npz")
+    for key in ("left", "right", "depth", "labels", "planes"):
+        assert frame[key].shape == (120, 160), key
+    assert frame["points"].shape == (120, 160, 3)
+    assert frame["K"][0, 0] == pytest.approx(0.5 * 160 / np.tan(np.radians(33.0)), rel=1e-3)
+    z, truth = frame["points"][..., 2], frame["depth"]
+    both = np.isfinite(z) & np.isfinite(truth) & (truth < 3.0)
+    assert both.sum() > 2000
+    assert float(np.median(np.abs(z[both] - truth[both]))) < 0.1
+    capsys.readouterr()
+    assert main(["eval", "planes", str(out / "curb_down_t1.50.npz"), "--json"]) == 0
+    scored = json.loads(capsys.readouterr().out)["frames"][0]["tensor_voting"]
+    assert scored["misclassification"] < 0.05  # measured 0.0004
+
+
 def test_render_rejects_a_time_outside_the_walk(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
