@@ -5,12 +5,14 @@ each frame is then remapped, matched with OpenCV's semi-global block matching (t
 pixel apart, and averaged, to undo its sub-pixel locking; its own
 left-right consistency check and speckle filter on), and reprojected through the rectified
 pinhole model into an (H, W, 3) float32 cloud in the left camera's frame, NaN where unknown.
+A pair wider than ``depth.process_width_px`` is matched at 1/k of its size, and its
+``depth.fine_rows`` (the near field) once more at full size, folded into the cloud.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import cv2
@@ -176,11 +178,9 @@ class DepthStage:
         # The rows matched again at full size (native rows, whole blocks), and their range.
         top, bottom = (round(f * self.size[1]) * k for f in config.fine_rows)
         self.fine_rows = (top, bottom) if k > 1 and bottom > top else None
-        fine_fb = float(self.K_native[0, 0]) * baseline
-        self.fine_num_disparities = min(
-            MAX_AUTO_DISPARITIES,
-            16 * max(1, int(np.ceil((fine_fb / config.fine_nearest_m - config.min_disparity)
-                                    / 16 - 1e-9))),
+        self.fine_num_disparities = resolve_num_disparities(
+            replace(config, num_disparities=0, nearest_match_m=config.fine_nearest_m),
+            float(self.K_native[0, 0]) * baseline,
         )
         self._fine_matcher = (_sgbm(config, self.fine_num_disparities)
                               if self.fine_rows else None)
@@ -279,7 +279,8 @@ class DepthStage:
         margin = self.config.block_size // 2 + self.config.border_margin_px
         a, b = max(0, top - margin), min(left.shape[0], bottom + margin)
         fine = self.disparity(left[a:b], right[a:b], self._fine_matcher)
-        if a > 0:  # the band's own top rows had no window above them; the cut does
+        # The margin rows give the band's first and last rows a whole window; then they go.
+        if a > 0:
             fine = fine[top - a:]
         if b < left.shape[0]:
             fine = fine[: bottom - top]
