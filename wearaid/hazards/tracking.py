@@ -5,7 +5,10 @@ stairs as more treads come into view; a step down may turn out to be a drop-off)
 that grows with distance. A track is reported once it has been detected ``confirm_hits`` times
 within ``confirm_window`` frames, and keeps being reported, its position predicted from its
 velocity in the body frame, until it has gone unseen for ``hold_s``: a step right in front of
-the walker has left the camera's view but is still there. The state is an explicit object.
+the walker has left the camera's view but is still there. A flight up is followed by its
+nearest riser: a farther one, seen once the first steps have left the view, places it a whole
+number of treads back, and on the flight the next riser becomes the nearest. The state is an
+explicit object.
 """
 
 from __future__ import annotations
