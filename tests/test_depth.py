@@ -237,6 +237,24 @@ def test_a_wide_pair_makes_a_reduced_cloud_with_its_near_rows_at_full_size() -> 
         assert abs(float(np.nanmedian(inner)) - 20.0) < 0.1
 
 
+def test_a_wider_camera_has_its_fine_rows_matched_at_twice_the_clouds_size() -> None:
+    """1280x960: a 320x240 cloud (k = 4), its fine rows matched at 640x480 (not 1280x960,
+    which would take four times as long), their range that of 640 px. A wall 80 px apart at
+    full size is 20 px apart in the cloud, in the reduced rows and the fine rows alike."""
+    calib = StereoCalibration.ideal(1280, 960, 66.0, 0.12)
+    stage = DepthStage(calib, CONFIG.depth)
+    assert stage.factor == 4 and stage.size == (320, 240)
+    assert stage.fine_rows == (216, 480)  # rows of the 640x480 image
+    assert stage.fine_num_disparities == 64  # as for a 640x480 camera
+    left, right = _wide_pair(80, (1280, 960))
+    disp = stage.process(left, right).disparity
+    assert disp.shape == (240, 320)
+    for rows in (slice(20, 100), slice(120, 220)):
+        inner = disp[rows, 60:300]
+        assert np.mean(np.isfinite(inner)) > 0.9
+        assert abs(float(np.nanmedian(inner)) - 20.0) < 0.1
+
+
 def test_the_fine_rows_leave_a_point_nearer_than_their_reach_to_the_reduced_match() -> None:
     """A wall 100 px apart at full size is beyond the fine rows' 64 px search (it would be a
     false far match there) but within the reduced match's 64 px (50 px): it stays 50 px."""

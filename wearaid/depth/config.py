@@ -64,19 +64,20 @@ class DepthConfig:
     process_width_px: int = param(
         320, help="clouds are made about this wide: a wider camera's rectified pair is matched "
         "at 1/k of its size (k the whole ratio of the widths, at least 1), and fine_rows of it "
-        "again at its full size; 0 matches every camera at its own size", unit="px", min=0,
+        "again at twice that size; 0 matches every camera at its own size", unit="px", min=0,
         max=4096,
     )
     fine_rows: tuple[float, float] = param(
         (0.45, 1.0), help="with process_width_px reducing the pair: the rows (fractions of the "
-        "image height, from the top) matched again at the camera's full size and folded into "
-        "the cloud (the median of each k x k block). A head-worn camera sees the next 1-3 m "
-        "there, where the treads of a flight down are strips a few rows tall that a reduced "
-        "match blends into one slope; [0, 0] none", min=0.0, max=1.0,
+        "image height, from the top) matched again at twice the cloud's size (a 640x480 "
+        "camera's own; a wider one is reduced to that) and folded into the cloud (the median "
+        "of each 2 x 2 block). A head-worn camera sees the next 1-3 m there, where the treads "
+        "of a flight down are strips a few rows tall that the reduced match blends into one "
+        "slope; [0, 0] none", min=0.0, max=1.0,
     )
     fine_nearest_m: float = param(
-        1.0, help="the nearest point the full-size match of fine_rows reaches (its search "
-        "range follows; where the reduced match found a nearer point, that point stays)",
+        1.0, help="the nearest point the match of fine_rows reaches (its search range "
+        "follows; where the reduced match found a nearer point, that point stays)",
         unit="m", min=0.1, max=10.0,
     )
     min_range_m: float = param(

@@ -6,7 +6,8 @@ pixel apart, and averaged, to undo its sub-pixel locking; its own
 left-right consistency check and speckle filter on), and reprojected through the rectified
 pinhole model into an (H, W, 3) float32 cloud in the left camera's frame, NaN where unknown.
 A pair wider than ``depth.process_width_px`` is matched at 1/k of its size, and its
-``depth.fine_rows`` (the near field) once more at full size, folded into the cloud.
+``depth.fine_rows`` (the near field) once more at twice that (at most its own size), folded
+into the cloud.
 """
 
 from __future__ import annotations
@@ -175,12 +176,14 @@ class DepthStage:
         self.baseline_m = baseline
         self.num_disparities = resolve_num_disparities(config, float(K[0, 0]) * baseline)
         self._matcher = _sgbm(config, self.num_disparities)
-        # The rows matched again at full size (native rows, whole blocks), and their range.
-        top, bottom = (round(f * self.size[1]) * k for f in config.fine_rows)
+        # The rows matched again at twice the cloud's size (the camera's own for k = 2; a
+        # wider camera is reduced to that first, which bounds their cost), in rows of that
+        # size (whole 2 x 2 blocks), and their search range.
+        top, bottom = (round(f * self.size[1]) * 2 for f in config.fine_rows)
         self.fine_rows = (top, bottom) if k > 1 and bottom > top else None
         self.fine_num_disparities = resolve_num_disparities(
             replace(config, num_disparities=0, nearest_match_m=config.fine_nearest_m),
-            float(self.K_native[0, 0]) * baseline,
+            float(self.K_native[0, 0]) * 2.0 / k * baseline,
         )
         self._fine_matcher = (_sgbm(config, self.fine_num_disparities)
                               if self.fine_rows else None)
@@ -268,13 +271,23 @@ class DepthStage:
             return image
         return image[k // 2 :: k, k // 2 :: k][: self.size[1], : self.size[0]]
 
+    def _fine(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """A rectified image at twice the cloud's size, the fine rows' (itself for k = 2)."""
+        if self.factor == 2:
+            return image
+        return np.asarray(cv2.resize(image[: self.size[1] * self.factor,
+                                           : self.size[0] * self.factor],
+                                     (2 * self.size[0], 2 * self.size[1]),
+                                     interpolation=cv2.INTER_AREA), dtype=np.uint8)
+
     def match(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
         """The cloud's disparity (pixels of the cloud's grid) of a rectified pair: matched at
-        the cloud's size, with ``fine_rows`` matched again at full size and folded in."""
+        the cloud's size, with ``fine_rows`` matched again at twice that size and folded in."""
         disp = self.disparity(self.reduce(left), self.reduce(right))
         if self.fine_rows is None:
             return disp
-        k = self.factor
+        left, right = self._fine(left), self._fine(right)
+        k = 2  # fine pixels per cloud pixel, each way
         top, bottom = self.fine_rows
         margin = self.config.block_size // 2 + self.config.border_margin_px
         a, b = max(0, top - margin), min(left.shape[0], bottom + margin)
