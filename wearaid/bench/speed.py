@@ -28,7 +28,7 @@ import numpy as np
 
 from wearaid.bench.config import SpeedBenchConfig
 from wearaid.config import Config
-from wearaid.depth.stereo import DepthStage
+from wearaid.depth.stereo import DepthStage, reduction_factor
 from wearaid.errors import ConfigError, WearaidError
 from wearaid.pipeline import STAGES
 from wearaid.schema import build, to_plain
@@ -80,11 +80,8 @@ def config_at(config: Config, width_px: int, height_px: int) -> Config:
     # The cloud's width, not the camera's, sets the reduced match's disparities: a pair wider
     # than depth.process_width_px is matched at 1/k of its size.
     pw = config.depth.process_width_px
-
-    def cloud_width(width: int) -> float:
-        return width / max(1, round(width / pw)) if pw else width
-
-    scale = cloud_width(width_px) / cloud_width(rig.width_px)
+    scale = ((width_px / reduction_factor(width_px, pw))
+             / (rig.width_px / reduction_factor(rig.width_px, pw)))
     # An automatic range (0) follows the rig's focal length by itself.
     num_disparities = (16 * max(1, math.ceil(config.depth.num_disparities * scale / 16))
                        if config.depth.num_disparities else 0)

@@ -55,6 +55,12 @@ def resolve_num_disparities(config: DepthConfig, fb_px_m: float) -> int:
     return int(min(MAX_AUTO_DISPARITIES, 16 * max(1, int(np.ceil(needed / 16 - 1e-9)))))
 
 
+def reduction_factor(width_px: int, process_width_px: int) -> int:
+    """k: a pair ``width_px`` wide is matched at 1/k of its size to make a cloud about
+    ``process_width_px`` wide (1 when that is 0, or the pair is no wider)."""
+    return max(1, round(width_px / process_width_px)) if process_width_px else 1
+
+
 def _block_median(
     image: NDArray[np.float32], k: int
 ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
@@ -161,8 +167,7 @@ class DepthStage:
             baseline = float(-P2[0, 3] / P2[0, 0])
         # A pair wider than the process width is matched at 1/factor of its size; the cloud,
         # its intrinsics and its disparities are then those of the reduced image.
-        self.factor = (max(1, round(width / config.process_width_px))
-                       if config.process_width_px else 1)
+        self.factor = reduction_factor(width, config.process_width_px)
         k = self.factor
         self.size = (width // k, height // k)
         self.K_native = K
@@ -255,13 +260,17 @@ class DepthStage:
             disp[texture < self.config.texture_threshold] = np.nan
         return disp
 
+    def _resized(self, image: NDArray[np.uint8], scale: int) -> NDArray[np.uint8]:
+        """A rectified image at ``scale`` times the cloud's size, area-averaged (whole blocks
+        of the camera's pixels: its last odd rows and columns are cut)."""
+        k = self.factor
+        return np.asarray(cv2.resize(image[: self.size[1] * k, : self.size[0] * k],
+                                     (scale * self.size[0], scale * self.size[1]),
+                                     interpolation=cv2.INTER_AREA), dtype=np.uint8)
+
     def reduce(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
         """A rectified image at the cloud's size (area-averaged; itself when not reduced)."""
-        if self.factor == 1:
-            return image
-        return np.asarray(cv2.resize(image[: self.size[1] * self.factor,
-                                           : self.size[0] * self.factor],
-                                     self.size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+        return image if self.factor == 1 else self._resized(image, 1)
 
     def sample(self, image: NDArray[Any]) -> NDArray[Any]:
         """A per-pixel map of the camera's size (truth: labels, plane ids, depth) on the cloud's
@@ -271,22 +280,19 @@ class DepthStage:
             return image
         return image[k // 2 :: k, k // 2 :: k][: self.size[1], : self.size[0]]
 
-    def _fine(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-        """A rectified image at twice the cloud's size, the fine rows' (itself for k = 2)."""
-        if self.factor == 2:
-            return image
-        return np.asarray(cv2.resize(image[: self.size[1] * self.factor,
-                                           : self.size[0] * self.factor],
-                                     (2 * self.size[0], 2 * self.size[1]),
-                                     interpolation=cv2.INTER_AREA), dtype=np.uint8)
-
     def match(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> NDArray[np.float32]:
         """The cloud's disparity (pixels of the cloud's grid) of a rectified pair: matched at
         the cloud's size, with ``fine_rows`` matched again at twice that size and folded in."""
-        disp = self.disparity(self.reduce(left), self.reduce(right))
+        return self._match_pair(left, right, self.reduce(left))
+
+    def _match_pair(self, left: NDArray[np.uint8], right: NDArray[np.uint8],
+                    small_left: NDArray[np.uint8]) -> NDArray[np.float32]:
+        """:meth:`match`, given the left image already at the cloud's size."""
+        disp = self.disparity(small_left, self.reduce(right))
         if self.fine_rows is None:
             return disp
-        left, right = self._fine(left), self._fine(right)
+        if self.factor != 2:  # twice the cloud's size is the camera's own for k = 2
+            left, right = self._resized(left, 2), self._resized(right, 2)
         k = 2  # fine pixels per cloud pixel, each way
         top, bottom = self.fine_rows
         margin = self.config.block_size // 2 + self.config.border_margin_px
@@ -324,7 +330,8 @@ class DepthStage:
         t0 = time.perf_counter()
         rl, rr = self.rectify(left, right)
         t1 = time.perf_counter()
-        disp = self.match(rl, rr)
+        small_left = self.reduce(rl)
+        disp = self._match_pair(rl, rr, small_left)
         t2 = time.perf_counter()
         points = self.reproject(disp)
         t3 = time.perf_counter()
@@ -333,7 +340,7 @@ class DepthStage:
             disparity=disp,
             K=self.K,
             baseline_m=self.baseline_m,
-            left=self.reduce(rl),
+            left=small_left,
             timings_ms={
                 "rectify": (t1 - t0) * 1e3,
                 "disparity": (t2 - t1) * 1e3,
