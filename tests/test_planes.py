@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.typing import NDArray
-from scenes import stepped_cloud
+from scenes import ramp_cloud, stepped_cloud
 
-from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.cli import main
 from wearaid.config import CONFIG_DIR, load_config
 from wearaid.errors import DataError
@@ -174,6 +174,35 @@ def test_tensor_voting_beats_ransac_on_noisy_steps() -> None:
     raw_err = np.median(_angle_deg(fits.normals[ground], up[None, :]))
     tv_err = np.median(_angle_deg(voted.normals[ground], up[None, :]))
     assert tv_err < raw_err / 2
+
+
+def test_voting_does_not_invent_a_slope_out_of_a_flight() -> None:
+    # A flight filling the view, 1.3 m on: its cells straddle treads and risers, and the voting
+    # had merged them into one 30 degree slope (30% of the points labelled tilted, 0.42 wrong).
+    edges = [1.3 + 0.28 * i for i in range(14)]
+    points, labels, up, K = stepped_cloud(edges, [0.17 * (i + 1) for i in range(14)],
+                                          noise_at_1m=0.006, seed=3)
+    results = {}
+    for method in ("ransac", "tensor_voting"):
+        model = detect_planes(points, dataclasses.replace(CONFIG.planes, method=method), up, K=K)
+        mis, n = misclassification(model.labels, labels, points)
+        results[method] = mis
+        assert np.count_nonzero(model.labels == LABEL_OTHER) / n < 0.02, method
+    assert results["tensor_voting"] < 0.16
+    assert results["tensor_voting"] <= results["ransac"]
+
+
+def test_a_real_slope_keeps_its_tilted_cluster() -> None:
+    # A 23 degree slope from 1.8 to 3.2 m: its own fits are tilted, so the voting may keep it.
+    points, up, K = ramp_cloud(1.8, 3.2, 0.6)
+    z = points[..., 2]
+    noise = np.random.default_rng(2).normal(0.0, 1.0, z.shape) * 0.006 * z
+    points = (points * (1.0 + noise)[..., None]).astype(np.float32)
+    height = (points.reshape(-1, 3) @ up).reshape(z.shape) + 1.6
+    on_slope = np.isfinite(z) & (height > 0.05) & (height < 0.55)
+    assert on_slope.sum() > 20000
+    model = detect_planes(points, CONFIG.planes, up, K=K)
+    assert np.mean(model.labels[on_slope] == LABEL_OTHER) > 0.85
 
 
 def _sums_of(points: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -280,6 +280,28 @@ def _angle_peaks(
     return np.array(sorted(peaks))
 
 
+def _fitted_tilt_only(
+    peaks: NDArray[np.float64], fits: VoxelFits, up: NDArray[np.float64], cfg: ClusterConfig
+) -> NDArray[np.float64]:
+    """The voted orientation clusters less a tilted one that the voxels' own fits do not have.
+
+    Voting refines orientations; it may not invent one. A flight of stairs 2-3 m away, whose
+    cells each straddle a tread and a riser, is voted into one 30 degree slope although its
+    fitted normals lie anywhere from level to upright; a real slope is tilted in its own fits.
+    """
+    tilted = (peaks > cfg.horizontal_max_deg) & (peaks < cfg.vertical_min_deg)
+    if not np.any(tilted):
+        return peaks
+    own = fits.is_stick
+    fitted = _angle_peaks(_angle_to_up(fits.normals[own], up),
+                          fits.counts[own].astype(np.float64), cfg)
+    fitted_tilt = fitted[(fitted > cfg.horizontal_max_deg) & (fitted < cfg.vertical_min_deg)]
+    keep = ~tilted | np.array(
+        [bool(np.any(np.abs(fitted_tilt - p) <= cfg.azimuth_window_deg)) for p in peaks]
+    )
+    return peaks[keep]
+
+
 def _class_by_peaks(
     angle_deg: NDArray[np.float64], peaks: NDArray[np.float64], cfg: ClusterConfig
 ) -> NDArray[np.int64]:
@@ -299,12 +321,14 @@ def _class_by_peaks(
 
 def _cluster_voxels(
     fits: VoxelFits, normals: NDArray[np.float64], usable: NDArray[np.bool_],
-    up: NDArray[np.float64], cfg: ClusterConfig,
+    up: NDArray[np.float64], cfg: ClusterConfig, voted: bool = False,
 ) -> _VoxelClusters:
     n_vox = len(fits.counts)
     angle = _angle_to_up(normals, up)
     weight = fits.counts.astype(np.float64)
     angle_peaks = _angle_peaks(angle[usable], weight[usable], cfg)
+    if voted:
+        angle_peaks = _fitted_tilt_only(angle_peaks, fits, up, cfg)
     cls = np.full(n_vox, LABEL_NONE, dtype=np.int64)
     cls[usable] = _class_by_peaks(angle[usable], angle_peaks, cfg)
     horiz = cls == HORIZONTAL
@@ -652,7 +676,8 @@ def detect_planes(
     # Cluster and assign; when the level planes' global fits correct the up vector by more
     # than a fraction of a degree (a noisy IMU), cluster once more with the corrected one.
     for _pass in range(2):
-        clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg)
+        clusters = _cluster_voxels(fits, normals, usable, up_vec, cfg,
+                                   voted=config.method == "tensor_voting")
         point_plane, abc, p_count = _assign(points, fits, clusters, cfg, up_vec)
         p_n, _ = plane_from_abc(abc)
         new_up = _refined_up(up_vec, anchor, points, point_plane, p_n, p_count, cfg)
