@@ -299,7 +299,8 @@ def _fitted_tilt_only(
     keep = ~tilted | np.array(
         [bool(np.any(np.abs(fitted_tilt - p) <= cfg.azimuth_window_deg)) for p in peaks]
     )
-    return peaks[keep]
+    kept: NDArray[np.float64] = peaks[keep]
+    return kept
 
 
 def _class_by_peaks(
