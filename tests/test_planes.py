@@ -455,3 +455,28 @@ def test_step_heights_2m_ahead_are_within_1cm(scenario: str, t_s: float, truth_m
     heights = [p.height_m for p in model.planes if p.cls == HORIZONTAL and p.n_points > 5000]
     assert any(abs(h) < 0.01 for h in heights), heights
     assert any(abs(h - truth_m) <= 0.01 for h in heights), heights
+
+
+def test_segments_are_the_8_connected_components_of_each_plane() -> None:
+    from scipy import ndimage
+
+    from wearaid.planes._kernels import label_segments
+
+    rng = np.random.default_rng(0)
+    eight = np.ones((3, 3))
+    for trial in range(200):
+        h, w = (int(v) for v in rng.integers(1, 40, 2))
+        img = rng.integers(-1, int(rng.integers(1, 5)), (h, w)).astype(np.int32)
+        if trial % 2:  # blobs of 3x3 px, so that components are large and wind about
+            img = np.kron(img[: h // 3 + 1, : w // 3 + 1], np.ones((3, 3), np.int32))[:h, :w]
+            img = np.ascontiguousarray(img)
+        seg, seg_plane = label_segments(img, 4)
+        expected = 0
+        for pid in np.unique(img[img >= 0]):
+            comp, _count = ndimage.label(img == pid, structure=eight)
+            expected += int(np.sum(np.bincount(comp.ravel())[1:] >= 4))
+        assert len(seg_plane) == expected
+        for s, pid in enumerate(seg_plane):
+            mask = seg == s
+            assert mask.sum() >= 4 and np.all(img[mask] == pid)
+            assert ndimage.label(mask, structure=eight)[1] == 1

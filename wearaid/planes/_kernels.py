@@ -327,6 +327,13 @@ def _find(parent: NDArray[np.int64], i: int) -> int:
 
 
 @_jit
+def _union(parent: NDArray[np.int64], i: int, j: int) -> None:
+    a, b = _find(parent, i), _find(parent, j)
+    if a != b:
+        parent[max(a, b)] = min(a, b)
+
+
+@_jit
 def label_segments(plane_img: NDArray[np.int32], min_pixels: int) -> tuple[NDArray[np.int32],
                                                                            NDArray[np.int64]]:
     """8-connected segments of equal plane id; segments under ``min_pixels`` are dropped.
@@ -335,29 +342,35 @@ def label_segments(plane_img: NDArray[np.int32], min_pixels: int) -> tuple[NDArr
     """
     height, width = plane_img.shape
     n = height * width
-    parent = np.arange(n)
+    parent = np.arange(n)  # a root is its own parent; every other parent is an earlier pixel
     for r in range(height):
         for c in range(width):
             pid = plane_img[r, c]
             if pid < 0:
                 continue
             i = r * width + c
-            # Previous neighbours in raster order: left, up-left, up, up-right.
-            if c > 0 and plane_img[r, c - 1] == pid:
-                a, b = _find(parent, i), _find(parent, i - 1)
-                if a != b:
-                    parent[max(a, b)] = min(a, b)
-            if r > 0:
-                for dc in (-1, 0, 1):
-                    cc = c + dc
-                    if 0 <= cc < width and plane_img[r - 1, cc] == pid:
-                        a, b = _find(parent, i), _find(parent, (r - 1) * width + cc)
-                        if a != b:
-                            parent[max(a, b)] = min(a, b)
+            # Previous neighbours in raster order: left, up-left, up, up-right. Those already
+            # joined to each other through the rows above are not joined again.
+            left = c > 0 and plane_img[r, c - 1] == pid
+            if left:
+                _union(parent, i, i - 1)
+            if r == 0:
+                continue
+            above = (r - 1) * width + c
+            if plane_img[r - 1, c] == pid:
+                _union(parent, i, above)
+                continue
+            if c > 0 and not left and plane_img[r - 1, c - 1] == pid:
+                _union(parent, i, above - 1)
+            if c + 1 < width and plane_img[r - 1, c + 1] == pid:
+                _union(parent, i, above + 1)
+    # Parents point to earlier pixels, so one pass in raster order makes each point at its root.
+    for i in range(n):
+        parent[i] = parent[parent[i]]
     size = np.zeros(n, dtype=np.int64)
     for i in range(n):
         if plane_img.flat[i] >= 0:
-            size[_find(parent, i)] += 1
+            size[parent[i]] += 1
     new_id = np.full(n, -1, dtype=np.int64)
     seg_plane = np.empty(n, dtype=np.int64)
     n_seg = 0
@@ -365,7 +378,7 @@ def label_segments(plane_img: NDArray[np.int32], min_pixels: int) -> tuple[NDArr
     for i in range(n):
         if plane_img.flat[i] < 0:
             continue
-        root = _find(parent, i)
+        root = parent[i]
         if size[root] < min_pixels:
             continue
         if new_id[root] < 0:

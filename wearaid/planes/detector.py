@@ -27,7 +27,7 @@ from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_OTHER, LABE
 from wearaid.errors import DataError
 from wearaid.planes import _kernels
 from wearaid.planes.config import ClusterConfig, PlanesConfig
-from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch
+from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch, valid_points
 from wearaid.planes.risers import render_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
@@ -693,20 +693,18 @@ def detect_planes(
     plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
-    vox_cls = clusters.cls
-    cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.int64)
+    vox_cls = clusters.cls.astype(np.uint8)
+    cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.uint8)
     order = np.argsort(fits.counts)  # larger voxels written last win
     cell_cls[fits.cell_of[order]] = vox_cls[order]
     rr = np.minimum(np.arange(height) // cell, fits.rows - 1)
     cc = np.minimum(np.arange(width) // cell, fits.cols - 1)
     pixel_cell = rr[:, None] * fits.cols + cc[None, :]
-    valid = np.isfinite(points).all(axis=2) & (points[..., 2] > 0)
-    fallback = np.where(fits.pixel_voxel >= 0, vox_cls[np.maximum(fits.pixel_voxel, 0)],
-                        cell_cls[pixel_cell])
-    on_plane = point_plane >= 0
-    labels = np.where(on_plane, plane_cls[np.maximum(point_plane, 0)] if n_planes else 0,
-                      fallback)
-    labels = np.where(valid, labels, LABEL_NONE).astype(np.uint8)
+    # (an index of -1 reads the last entry; np.where discards it)
+    labels = np.where(fits.pixel_voxel >= 0, vox_cls[fits.pixel_voxel], cell_cls[pixel_cell])
+    if n_planes:
+        labels = np.where(point_plane >= 0, plane_cls.astype(np.uint8)[point_plane], labels)
+    labels[~valid_points(points)] = LABEL_NONE
 
     # ---- connected segments and their geometry
     seg_img, seg_plane = _kernels.label_segments(point_plane, cfg.min_plane_points)
@@ -776,7 +774,7 @@ def detect_planes(
 
 def _focal_from_points(points: NDArray[np.float32]) -> float:
     """The focal length in pixels implied by an organized cloud (x = (u - cx) z / f)."""
-    valid = np.isfinite(points).all(axis=2) & (points[..., 2] > 0)
+    valid = valid_points(points)
     v, u = np.nonzero(valid)
     if len(u) < 2:
         return 1.0
