@@ -480,3 +480,35 @@ def test_segments_are_the_8_connected_components_of_each_plane() -> None:
             mask = seg == s
             assert mask.sum() >= 4 and np.all(img[mask] == pid)
             assert ndimage.label(mask, structure=eight)[1] == 1
+
+
+def test_closed_form_eigen_matches_lapack() -> None:
+    from wearaid.planes._kernels import eigen_sym3
+
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(2000, 3, 3))
+    n = rng.normal(size=(2000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    outer = n[:, :, None] * n[:, None, :]
+    cases = {
+        "general": a @ a.transpose(0, 2, 1),
+        "stick": outer * rng.uniform(0.1, 100.0, (2000, 1, 1)),
+        "near stick": outer * 50.0 + 1e-3 * (a @ a.transpose(0, 2, 1)),
+        "plate": (np.eye(3) - outer) * 3.0,
+        "ball": np.eye(3)[None] * rng.uniform(1.0, 10.0, (2000, 1, 1)),
+    }
+    for name, t in cases.items():
+        sym = np.stack([t[:, 0, 0], t[:, 0, 1], t[:, 0, 2], t[:, 1, 1], t[:, 1, 2], t[:, 2, 2]],
+                       axis=1)
+        vals, vecs = eigen_sym3(sym)
+        ref_vals, ref_vecs = np.linalg.eigh(t)
+        scale = np.abs(ref_vals).max(axis=1)
+        assert np.all(np.abs(vals - ref_vals[:, ::-1]) <= 1e-7 * scale[:, None]), name
+        assert np.allclose(np.linalg.norm(vecs, axis=1), 1.0), name
+        # T v = λ1 v, whatever the multiplicity of λ1
+        residual = np.linalg.norm(np.einsum("nij,nj->ni", t, vecs) - vals[:, :1] * vecs, axis=1)
+        assert np.all(residual <= 1e-7 * scale), name
+        distinct = (ref_vals[:, 2] - ref_vals[:, 1]) > 1e-6 * scale
+        if np.any(distinct):
+            cos = np.abs(np.einsum("ij,ij->i", vecs[distinct], ref_vecs[distinct, :, 2]))
+            assert np.all(cos > 1.0 - 1e-9), name

@@ -45,14 +45,6 @@ class VotedNormals:
     is_outlier: NDArray[np.bool_]
 
 
-def _sym_to_full(sym: NDArray[np.float64]) -> NDArray[np.float64]:
-    full = np.empty((len(sym), 3, 3))
-    full[:, 0, 0], full[:, 0, 1], full[:, 0, 2] = sym[:, 0], sym[:, 1], sym[:, 2]
-    full[:, 1, 1], full[:, 1, 2], full[:, 2, 2] = sym[:, 3], sym[:, 4], sym[:, 5]
-    full[:, 1, 0], full[:, 2, 0], full[:, 2, 1] = sym[:, 1], sym[:, 2], sym[:, 4]
-    return full
-
-
 def voting_pairs(
     centroids: NDArray[np.float64], reach_m: NDArray[np.float64], max_neighbours: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -114,9 +106,7 @@ def tensor_vote(
             voter, receiver, centroids, current, weights, stick, sigmas,
             config.curvature_weight, own,
         )
-        vals, vecs = np.linalg.eigh(_sym_to_full(total))
-        eigval = vals[:, ::-1]
-        current = np.ascontiguousarray(vecs[:, :, 2])
+        eigval, current = _kernels.eigen_sym3(total)
         # Keep the normals facing the camera (at the origin), as the fits do.
         flip = np.einsum("ij,ij->i", current, centroids) > 0
         current[flip] *= -1.0
