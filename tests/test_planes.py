@@ -512,3 +512,32 @@ def test_closed_form_eigen_matches_lapack() -> None:
         if np.any(distinct):
             cos = np.abs(np.einsum("ij,ij->i", vecs[distinct], ref_vecs[distinct, :, 2]))
             assert np.all(cos > 1.0 - 1e-9), name
+
+
+def test_cell_candidates_list_own_planes_then_neighbours_without_repeats() -> None:
+    from wearaid.planes._kernels import cell_candidates
+
+    rng = np.random.default_rng(7)
+    order = [(0, 0), (-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+    for _trial in range(60):
+        rows, cols = (int(v) for v in rng.integers(1, 12, 2))
+        n_vox = int(rng.integers(0, 2 * rows * cols + 1))
+        cell_of = rng.integers(0, rows * cols, n_vox)
+        vox_plane = rng.integers(-1, int(rng.integers(1, 20)), n_vox)
+        n_cand = int(rng.integers(1, 8))
+        cand = cell_candidates(cell_of, vox_plane, rows, cols, n_cand)
+        own: dict[int, list[int]] = {}
+        for c, pid in zip(cell_of.tolist(), vox_plane.tolist(), strict=True):
+            if pid >= 0 and len(own.setdefault(c, [])) < 3:
+                own[c].append(pid)
+        for r in range(rows):
+            for c in range(cols):
+                listed: list[int] = []
+                for dr, dc in order:
+                    if 0 <= r + dr < rows and 0 <= c + dc < cols:
+                        for pid in own.get((r + dr) * cols + c + dc, []):
+                            if pid not in listed:
+                                listed.append(pid)
+                listed = listed[:n_cand]
+                expected = listed + [-1] * (n_cand - len(listed))
+                assert cand[r * cols + c].tolist() == expected

@@ -526,3 +526,44 @@ def eigen_sym3(sym: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[n
         inv = 1.0 / math.sqrt(best)
         vecs[i, 0], vecs[i, 1], vecs[i, 2] = bx * inv, by * inv, bz * inv
     return vals, vecs
+
+
+@_jit
+def cell_candidates(
+    cell_of: NDArray[np.int64], vox_plane: NDArray[np.int64], rows: int, cols: int, n_cand: int
+) -> NDArray[np.int64]:
+    """(C, n_cand) distinct plane ids of each cell's voxels, then of its 8 neighbours' (rows
+    above, its own row, rows below; left to right), -1 padded. A cell lists at most three of its
+    voxels' planes, in voxel order."""
+    per_cell = np.full((rows * cols, 3), -1, dtype=np.int64)
+    filled = np.zeros(rows * cols, dtype=np.int64)
+    for v in range(cell_of.shape[0]):
+        pid = vox_plane[v]
+        c = cell_of[v]
+        if pid >= 0 and filled[c] < 3:
+            per_cell[c, filled[c]] = pid
+            filled[c] += 1
+    cand = np.full((rows * cols, n_cand), -1, dtype=np.int64)
+    shifts = ((0, 0), (-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+    for r in range(rows):
+        for c in range(cols):
+            cell = r * cols + c
+            count = 0
+            for dr, dc in shifts:
+                rr, cc = r + dr, c + dc
+                if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+                    continue
+                other = rr * cols + cc
+                for s in range(3):
+                    pid = per_cell[other, s]
+                    if pid < 0 or count >= n_cand:
+                        continue
+                    seen = False
+                    for k in range(count):
+                        if cand[cell, k] == pid:
+                            seen = True
+                            break
+                    if not seen:
+                        cand[cell, count] = pid
+                        count += 1
+    return cand

@@ -382,35 +382,9 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
 
     The cell's own planes come first, then its neighbours' in a fixed order.
     """
-    rows, cols = fits.rows, fits.cols
-    n_cells = rows * cols
-    per_cell = np.full((n_cells, 3), -1, dtype=np.int64)
-    has = vox_plane >= 0
-    cells, planes = fits.cell_of[has], vox_plane[has]
-    order = np.argsort(cells, kind="stable")
-    cells, planes = cells[order], planes[order]
-    first = np.searchsorted(cells, cells, side="left")
-    slot = np.arange(len(cells)) - first
-    ok = slot < 3
-    per_cell[cells[ok], slot[ok]] = planes[ok]
-    table = per_cell.reshape(rows, cols, 3)
-    padded = np.pad(table, ((1, 1), (1, 1), (0, 0)), constant_values=-1)
-    shifts = [(0, 0)] + [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
-    gathered = np.concatenate(
-        [padded[1 + dr : 1 + dr + rows, 1 + dc : 1 + dc + cols] for dr, dc in shifts], axis=2
-    ).reshape(n_cells, -1)
-    big = np.iinfo(np.int64).max
-    ids = np.where(gathered >= 0, gathered, big)
-    order2 = np.argsort(ids, axis=1, kind="stable")
-    sorted_ids = np.take_along_axis(ids, order2, axis=1)
-    is_first = np.ones_like(sorted_ids, dtype=bool)
-    is_first[:, 1:] = sorted_ids[:, 1:] != sorted_ids[:, :-1]
-    is_first &= sorted_ids != big
-    position = np.where(is_first, order2, big)
-    rank = np.argsort(position, axis=1, kind="stable")[:, :n_cand]
-    cand = np.take_along_axis(sorted_ids, rank, axis=1)
-    valid = np.take_along_axis(position, rank, axis=1) != big
-    return np.ascontiguousarray(np.where(valid, cand, -1))
+    return _kernels.cell_candidates(np.ascontiguousarray(fits.cell_of, dtype=np.int64),
+                                    np.ascontiguousarray(vox_plane, dtype=np.int64),
+                                    fits.rows, fits.cols, n_cand)
 
 
 def _level_as_up(
