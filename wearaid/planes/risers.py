@@ -51,7 +51,8 @@ def render_risers(
     # Each level segment's plane, renumbered 0..G-1; the image of level groups (-1 elsewhere).
     level_planes = np.unique(seg_plane[is_level])
     seg_group = np.where(is_level, np.searchsorted(level_planes, seg_plane), -1)
-    group_img = np.where(seg_img >= 0, seg_group[np.maximum(seg_img, 0)], -1).astype(np.int32)
+    # (a table one longer: pixels of no segment, -1, read its last entry, -1)
+    group_img = np.append(seg_group, -1).astype(np.int32)[seg_img]
     sizes = np.bincount(group_img[group_img >= 0], minlength=len(level_planes))
     levels = np.flatnonzero(sizes >= cfg.min_level_points)
     if len(levels) < 2:
@@ -62,8 +63,10 @@ def render_risers(
     # pulled toward the other level by the smeared riser points the level took).
     in_group = group_img >= 0
     group_of, heights = group_img[in_group], points[in_group] @ rot[1]
-    level_h = np.array([float(np.nanmedian(heights[group_of == g])) + camera_height_m
-                        for g in levels])
+    by_group = np.argsort(group_of, kind="stable")
+    starts = np.searchsorted(group_of[by_group], np.arange(len(level_planes) + 1))
+    level_h = np.array([float(np.nanmedian(heights[by_group[starts[g]:starts[g + 1]]]))
+                        + camera_height_m for g in levels])
     max_gap = cfg.max_gap_px * scale
     margin = round(cfg.margin_px * scale)
     min_cols = round(cfg.min_columns * scale)
