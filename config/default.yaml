@@ -141,6 +141,7 @@ hazards:
     fall_fast_min_m: 0.08
     confirm_window: 6
     count_window: 9
+    flight_obstacle_rise_m: 0.25
     hold_s: 1.2
     position_gain: 0.5
     velocity_gain: 0.2

@@ -361,6 +361,48 @@ def test_a_flight_being_climbed_reports_its_next_riser() -> None:
     assert max(h.distance_m for h, _ in climbing) < 0.45
 
 
+def _far_flight_walk(other_height_m: float) -> tuple[list[list[Hazard]], set[int]]:
+    """A flight 5 m ahead seen first as an obstacle rising 0.8 m, with something of
+    ``other_height_m`` standing on its second tread all along; from the tenth frame on the
+    flight resolves into stairs up (five 0.17 m risers, 0.3 m treads)."""
+    cfg = TrackingConfig()
+    state = TrackerState()
+    reports = []
+    for i in range(30):
+        t = i / 15
+        first = 5.0 - 0.8 * t
+        obs = [Observation(HazardType.OBSTACLE, 0.6, first + 0.35, other_height_m, 0.3, 0.8)]
+        if i < 10:
+            obs.append(Observation(HazardType.OBSTACLE, 0.0, first + 0.05, 0.8, 1.5, 0.8))
+        else:
+            obs.append(Observation(HazardType.STAIRS_UP, 0.0, first, 0.85, 2.0, 0.9, steps=5,
+                                   riser_m=0.17, tread_m=0.3))
+        state, out = update_tracks(state, obs, t, cfg)
+        reports.append(out)
+    ever = {h.track_id for r in reports for h in r}
+    return reports, ever
+
+
+def test_an_obstacle_that_turns_out_to_be_a_flight_up_is_the_flight() -> None:
+    reports, ever = _far_flight_walk(other_height_m=0.5)
+    early = [h for h in reports[6] if h.type == HazardType.OBSTACLE and abs(h.bearing_deg) < 3]
+    assert len(early) == 1  # reported as an obstacle while the treads do not resolve
+    last = reports[-1]
+    assert [h.type for h in last] == [HazardType.STAIRS_UP]
+    # the same hazard, under the id it was first reported with; the 0.5 m thing on the
+    # second tread is no taller than the flight: part of it
+    assert last[0].track_id == early[0].track_id
+    assert ever == {early[0].track_id}
+
+
+def test_someone_standing_on_a_flight_up_stays_an_obstacle() -> None:
+    reports, _ever = _far_flight_walk(other_height_m=1.7)
+    last = reports[-1]
+    assert sorted(h.type.value for h in last) == ["obstacle", "stairs_up"]
+    person = next(h for h in last if h.type == HazardType.OBSTACLE)
+    assert person.height_m > 1.5
+
+
 def test_an_edge_seen_at_either_end_is_one_track() -> None:
     # A step's edge across the corridor, its nearest point at one side, then the other (the
     # head turns): 1.1 m apart across, the same edge.

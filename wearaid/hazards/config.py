@@ -152,6 +152,11 @@ class TrackingConfig:
                                  max=1.0)
     max_speed_mps: float = param(2.5, help="fastest a hazard may seem to move (walker's pace "
                                  "plus head motion)", unit="m/s", min=0.1, max=20.0)
+    flight_obstacle_rise_m: float = param(
+        0.25, help="an obstacle on a flight up's footprint (its first riser to its top tread) "
+        "reaching no more than this above the flight's top is the flight, seen from too far for "
+        "its treads to resolve: its track joins the flight's", unit="m", min=0.0, max=2.0,
+    )
     farther_edge_min: float = param(
         0.5, help="a detection of a confirmed flight up more than this many treads beyond the "
         "track is one of the flight's farther risers (its first steps have left the view): "

@@ -58,6 +58,7 @@ class Track:
     confirmed: bool = False
     step_counts: tuple[int, ...] = ()  # the last complete step counts seen (count_window)
     risers_passed: int = 0  # a flight up's risers the walker has climbed (its position is the next)
+    peak_height_m: float = 0.0  # the highest it has been seen (a far flight's views are partial)
 
     @property
     def steps(self) -> int | None:
@@ -150,9 +151,10 @@ def update_tracks(
             types=(ob.type,), riser_m=ob.riser_m, tread_m=ob.tread_m,
             step_counts=(ob.steps,) if ob.steps and ob.count_complete else (),
             confirmed=_hits_needed(FAMILY[ob.type], ob.height_m, config) <= 1,
+            peak_height_m=ob.height_m,
         ))
         next_id += 1
-    tracks = _merge_duplicates(tracks, config)
+    tracks = _obstacles_into_flights(_merge_duplicates(tracks, config), config)
     alive = []
     for tr in tracks:
         unseen = t_s - tr.last_seen_s
@@ -187,8 +189,50 @@ def _merge_duplicates(tracks: list[Track], config: TrackingConfig) -> list[Track
             types=(*o.types, *tr.types)[-20:],
             step_counts=(*o.step_counts, *tr.step_counts)[-config.count_window:],
             confidence=max(o.confidence, tr.confidence), height_m=newer.height_m,
+            peak_height_m=max(o.peak_height_m, tr.peak_height_m),
         )
     return kept
+
+
+#: A flight's tread and riser before the track has measured them (a common stair's).
+_TREAD_M, _RISER_M = 0.3, 0.17
+#: How far before its first riser and beyond its top tread a flight's footprint reaches.
+_FOOTPRINT_MARGIN_M = 0.4
+
+
+def _on_flight(obstacle: Track, flight: Track, cfg: TrackingConfig) -> bool:
+    """Whether an obstacle's track stands on a flight up's footprint, no taller than it."""
+    top = max(flight.height_m, flight.peak_height_m)
+    treads = flight.steps or max(1, round(top / (flight.riser_m or _RISER_M)))
+    z_far = flight.z_m + treads * (flight.tread_m or _TREAD_M) + _FOOTPRINT_MARGIN_M
+    across = abs(obstacle.x_m - flight.x_m) - (obstacle.extent_m + flight.extent_m) / 2
+    return (flight.z_m - _FOOTPRINT_MARGIN_M <= obstacle.z_m <= z_far
+            and across <= _FOOTPRINT_MARGIN_M
+            and obstacle.height_m <= top + cfg.flight_obstacle_rise_m)
+
+
+def _obstacles_into_flights(tracks: list[Track], cfg: TrackingConfig) -> list[Track]:
+    """An obstacle standing on a flight of stairs up, no taller than the flight, is the flight.
+
+    Four or five metres away a flight's treads do not resolve and its face reads as an obstacle
+    rising 0.5-1 m; once the treads resolve, that track joins the flight's, under the older id
+    (what was reported first as an obstacle is the same hazard, now known to be stairs). An
+    obstacle reaching higher than the flight's top (a person on the stairs) stays an obstacle.
+    """
+    flights = [t for t in tracks if t.family == "up" and t.type == HazardType.STAIRS_UP]
+    if not flights:
+        return tracks
+    out = [t for t in tracks if t.family != "up" or t.type != HazardType.STAIRS_UP]
+    for flight in flights:
+        joined = [t for t in out if t.family == "obstacle" and t.type == HazardType.OBSTACLE
+                  and _on_flight(t, flight, cfg)]
+        out = [t for t in out if t not in joined]
+        out.append(replace(
+            flight, id=min([flight.id, *(t.id for t in joined)]),
+            first_seen_s=min([flight.first_seen_s, *(t.first_seen_s for t in joined)]),
+            confirmed=flight.confirmed or any(t.confirmed for t in joined),
+        ))
+    return sorted(out, key=lambda t: t.id)
 
 
 def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: TrackingConfig) -> Track:
@@ -223,7 +267,7 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         last_seen_s=t_s, hit_frames=hits, types=(*track.types[-19:], ob.type),
         riser_m=ob.riser_m if ob.riser_m is not None else track.riser_m,
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
-        step_counts=counts,
+        step_counts=counts, peak_height_m=max(track.peak_height_m, ob.height_m),
     )
 
 
