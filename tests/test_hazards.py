@@ -361,6 +361,34 @@ def test_a_flight_being_climbed_reports_its_next_riser() -> None:
     assert max(h.distance_m for h, _ in climbing) < 0.45
 
 
+def test_a_flight_up_seen_twice_in_a_frame_stays_at_its_nearest_riser() -> None:
+    """In the last 1.5 m the rules may see a flight's nearest riser as a step and a farther
+    riser as a flight of its own in the same frame. The second sighting had started a track,
+    merged into the flight's the next frame at its position: the flight was reported 0.3-0.8 m
+    too far (stairs_up_6, seed 1, 1.3 m before it). Now it is the same flight."""
+    cfg = TrackingConfig()
+    state = TrackerState()
+    tread = 0.33
+    worst = 0.0
+    for i in range(40):
+        t = i / 15
+        first = 3.0 - 0.8 * t
+        if first > 1.4:
+            obs = [Observation(HazardType.STAIRS_UP, 0.0, first, 0.9, 2.0, 0.9, steps=6,
+                               riser_m=0.15, tread_m=tread)]
+        else:  # the nearest riser as a step, and the second as a (partial) flight
+            obs = [Observation(HazardType.STEP_UP, 0.0, first, 0.15, 2.0, 0.8),
+                   Observation(HazardType.STAIRS_UP, 0.0, first + tread, 0.75, 2.0, 0.8,
+                               steps=5, riser_m=0.15, tread_m=tread)]
+        state, out = update_tracks(state, obs, t, cfg)
+        flights = [h for h in out if h.type == HazardType.STAIRS_UP]
+        assert len(flights) == (1 if i >= cfg.confirm_hits - 1 else 0)
+        if first <= 1.4:
+            worst = max(worst, abs(flights[0].distance_m - first))
+            assert flights[0].steps == 6
+    assert worst < 0.1, worst
+
+
 def _far_flight_walk(other_height_m: float) -> tuple[list[list[Hazard]], set[int]]:
     """A flight 5 m ahead seen first as an obstacle rising 0.8 m, with something of
     ``other_height_m`` standing on its second tread all along; from the tenth frame on the

@@ -141,8 +141,12 @@ def update_tracks(
         matched_obs.add(oi)
         used.add(ti)
         tracks[ti] = _absorb(tracks[ti], seen, t_s, frame, config)
+    # A flight up seen twice in one frame (its nearest riser, and a farther one as a flight of
+    # its own) is one flight: the second sighting, within the flight's gate once taken back to
+    # its nearest riser, starts no track (as one, merged in, it would move the flight there).
+    flights_seen = {oi for _, oi, ti, _ in pairs if ti in used and _flight_up(tracks[ti])}
     for oi, ob in enumerate(observations):
-        if oi in matched_obs:
+        if oi in matched_obs or oi in flights_seen:
             continue
         tracks.append(Track(
             id=next_id, family=FAMILY[ob.type], x_m=ob.x_m, z_m=ob.z_m, vx_mps=0.0,
