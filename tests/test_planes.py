@@ -541,3 +541,37 @@ def test_cell_candidates_list_own_planes_then_neighbours_without_repeats() -> No
                 listed = listed[:n_cand]
                 expected = listed + [-1] * (n_cand - len(listed))
                 assert cand[r * cols + c].tolist() == expected
+
+
+def _plateau(enabled: bool) -> PlanesConfig:
+    return dataclasses.replace(CONFIG.planes, risers=dataclasses.replace(
+        CONFIG.planes.risers, plateau_enabled=enabled))
+
+
+def test_risers_are_found_inside_treads_fitted_tilted() -> None:
+    # Four 17 cm steps from 3 m: each cell holds a tread and the riser above it, fitted as one
+    # tilted plane; down each column the risers' inverse depth stays nearly constant.
+    edges = [3.0 + 0.3 * i for i in range(4)]
+    points, labels, up, K = stepped_cloud(edges, [0.17 * (i + 1) for i in range(4)],
+                                          noise_at_1m=0.004, seed=3)
+    results = {}
+    for enabled in (False, True):
+        model = detect_planes(points, _plateau(enabled), up, K=K)
+        mis, _n = misclassification(model.labels, labels, points)
+        riser = float(np.mean(model.labels[labels == LABEL_VERTICAL] == LABEL_VERTICAL))
+        level = float(np.mean(model.labels[labels == LABEL_HORIZONTAL] == LABEL_HORIZONTAL))
+        results[enabled] = (mis, riser, level)
+    assert results[False][0] > 0.10 and results[False][1] < 0.55  # measured 0.112, 0.52
+    assert results[True][0] < 0.085 and results[True][1] > 0.65  # 0.073, 0.72
+    assert results[True][2] >= results[False][2] - 0.005  # the treads keep their class
+
+
+def test_level_ground_is_not_searched_for_risers() -> None:
+    # Only levels fitted tilted are searched: noisy level ground has none, and keeps its labels
+    # (searched anyway, its noise would make risers of it).
+    points, _labels, up, K = stepped_cloud([], [], noise_at_1m=0.012, seed=4)
+    off = detect_planes(points, _plateau(False), up, K=K)
+    on = detect_planes(points, _plateau(True), up, K=K)
+    min_tilt = CONFIG.planes.risers.plateau_min_tilt_deg
+    assert not any(p.cls == HORIZONTAL and p.tilt_deg >= min_tilt for p in on.planes)
+    assert np.array_equal(off.labels, on.labels)

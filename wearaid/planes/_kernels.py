@@ -567,3 +567,91 @@ def cell_candidates(
                         cand[cell, count] = pid
                         count += 1
     return cand
+
+
+@_jit
+def plateau_risers(
+    pts: NDArray[np.float32], suspicious: NDArray[np.bool_], labels: NDArray[np.uint8],
+    up: NDArray[np.float64], fwd: NDArray[np.float64], fy: float, half_window: int,
+    tolerance: float, min_rows: int, context: int, min_rise: float, max_rise: float,
+    vertical: int,
+) -> int:
+    """Label as ``vertical`` the runs of ``suspicious`` pixels down each column whose inverse
+    depth w = 1/z keeps a riser's slope, between a rise of ``min_rise``-``max_rise``.
+
+    Down a column, a level surface ``up·p = h`` has ``dw/dv = up_y / (fy h)`` and a face facing
+    the walker ``fwd·p = D`` has ``dw/dv = fwd_y / (fy D)`` (both exact in inverse depth, where
+    stereo's noise is nearly uniform). Each pixel's slope is fitted over ``half_window`` rows
+    each side; a run of at least ``min_rows`` pixels nearer the riser's slope than ``tolerance``
+    of the gap between the two, whose ``context`` pixels above stand ``min_rise``-``max_rise``
+    higher than those below, is a riser. Changes ``labels`` in place; returns the pixels changed.
+    """
+    height, width = suspicious.shape
+    changed = 0
+    riser_like = np.zeros(height, dtype=np.bool_)
+    h_col = np.full(height, np.nan)
+    buf = np.empty(context)
+    for c in range(width):
+        for r in range(height):
+            riser_like[r] = False
+            z = pts[r, c, 2]
+            h_col[r] = np.nan
+            if not (z > 0 and math.isfinite(z)):
+                continue
+            px, py = pts[r, c, 0], pts[r, c, 1]
+            h = up[0] * px + up[1] * py + up[2] * z
+            h_col[r] = h
+            if not suspicious[r, c] or h > -0.05:
+                continue
+            d = fwd[0] * px + fwd[1] * py + fwd[2] * z
+            if d <= 0.05:
+                continue
+            n = sv = sw = svv = svw = 0.0
+            for rr in range(max(0, r - half_window), min(height, r + half_window + 1)):
+                zz = pts[rr, c, 2]
+                if zz > 0 and math.isfinite(zz):
+                    w = 1.0 / zz
+                    n += 1.0
+                    sv += rr
+                    sw += w
+                    svv += rr * rr
+                    svw += rr * w
+            den = n * svv - sv * sv
+            if n < half_window + 2 or den <= 0.0:
+                continue
+            slope = (n * svw - sv * sw) / den
+            s_level = up[1] / (fy * h)
+            s_riser = fwd[1] / (fy * d)
+            riser_like[r] = abs(slope - s_riser) < tolerance * abs(s_level - s_riser)
+        r = 0
+        while r < height:
+            if not riser_like[r]:
+                r += 1
+                continue
+            r0 = r
+            while r < height and riser_like[r]:
+                r += 1
+            if r - r0 < min_rows:
+                continue
+            k = 0
+            for rr in range(max(0, r0 - context), r0):
+                if math.isfinite(h_col[rr]):
+                    buf[k] = h_col[rr]
+                    k += 1
+            if k < 2:
+                continue
+            above = np.median(buf[:k])
+            k = 0
+            for rr in range(r, min(height, r + context)):
+                if math.isfinite(h_col[rr]):
+                    buf[k] = h_col[rr]
+                    k += 1
+            if k < 2:
+                continue
+            rise = above - np.median(buf[:k])
+            if min_rise <= rise <= max_rise:
+                for rr in range(r0, r):
+                    if labels[rr, c] != vertical:
+                        labels[rr, c] = vertical
+                        changed += 1
+    return changed

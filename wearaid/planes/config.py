@@ -164,6 +164,22 @@ class RiserConfig:
                             max=100)
     margin_px: float = param(16.0, help="rows (at 320 px width) beyond that gap that the "
                              "rendering may relabel", unit="px", min=0.0, max=100.0)
+    plateau_enabled: bool = param(
+        True, help="inside a level fitted tilted (a tread and its riser smeared into one plane), "
+        "label as riser the rows whose inverse depth keeps the slope down the column of a face "
+        "facing the walker, between a rise of min_rise_m-max_rise_m")
+    plateau_min_tilt_deg: float = param(10.0, help="a level plane this far from level is "
+                                        "searched for risers", unit="deg", min=0.0, max=45.0)
+    plateau_half_window_px: int = param(3, help="rows (at 320 px width) each side of a pixel "
+                                        "over which its inverse depth's slope is fitted",
+                                        unit="px", min=1, max=50)
+    plateau_tolerance: float = param(
+        0.3, help="a pixel is riser-like when its slope is nearer the riser's expected slope "
+        "than this fraction of the gap between a level's and a riser's", min=0.01, max=0.5)
+    plateau_min_rows: int = param(3, help="riser-like rows (at 320 px width) in a run, at least",
+                                  unit="px", min=1, max=100)
+    plateau_context_px: int = param(4, help="rows (at 320 px width) above and below a run whose "
+                                    "heights tell the rise", unit="px", min=1, max=50)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from wearaid.errors import DataError
 from wearaid.planes import _kernels
 from wearaid.planes.config import ClusterConfig, PlanesConfig
 from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch, valid_points
-from wearaid.planes.risers import render_risers
+from wearaid.planes.risers import plateau_risers, render_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
     VoxelFits,
@@ -728,6 +728,8 @@ def detect_planes(
             )
         labels = render_risers(points, seg_img, planes, seg_plane, labels, rotation,
                                ref_height, config.risers)
+        fy = float(K[1, 1]) if K is not None else fx
+        labels = plateau_risers(points, seg_img, planes, labels, rotation, fy, config.risers)
     t3 = time.perf_counter()
     return PlanarModel(
         planes=planes,

@@ -146,3 +146,36 @@ def _line(x: NDArray[np.float64], z: NDArray[np.float64]) -> tuple[float, float]
     design = np.stack([np.ones_like(x), x], axis=1)
     coef = np.linalg.lstsq(design, z, rcond=None)[0]
     return float(coef[0]), float(coef[1])
+
+
+def plateau_risers(
+    points: NDArray[np.float32], seg_img: NDArray[np.int32], planes: list[Plane],
+    labels: NDArray[np.uint8], rotation: NDArray[np.float64], fy: float, cfg: RiserConfig,
+) -> NDArray[np.uint8]:
+    """The labels with risers found inside levels fitted tilted.
+
+    Three metres away or more a tread and the riser above it fall into the same cells and are
+    fitted as one plane 15-45° from level, which the clustering still calls a level: no two
+    levels meet there for :func:`render_risers`. The points keep the shape, though: down a
+    column, inverse depth climbs steadily along a tread and stays nearly constant on a face
+    facing the walker (each slope is exact: see ``_kernels.plateau_risers``). Inside such a
+    plane only, runs of rows with a riser's slope, between a step's rise, become riser; level
+    ground, whose planes are level, is never searched.
+    """
+    if not cfg.enabled or not cfg.plateau_enabled or not planes:
+        return labels
+    tilted = np.array([p.cls == LABEL_HORIZONTAL and p.tilt_deg >= cfg.plateau_min_tilt_deg
+                       for p in planes] + [False])
+    suspicious = tilted[seg_img] & (labels == LABEL_HORIZONTAL)  # seg -1 reads the last: False
+    if not suspicious.any():
+        return labels
+    scale = seg_img.shape[1] / 320.0
+    out = labels.copy()
+    _kernels.plateau_risers(
+        points, suspicious, out, np.ascontiguousarray(rotation[1], dtype=np.float64),
+        np.ascontiguousarray(rotation[2], dtype=np.float64), float(fy),
+        max(1, round(cfg.plateau_half_window_px * scale)), cfg.plateau_tolerance,
+        max(1, round(cfg.plateau_min_rows * scale)), max(1, round(cfg.plateau_context_px * scale)),
+        cfg.min_rise_m, cfg.max_rise_m, LABEL_VERTICAL,
+    )
+    return out
