@@ -180,6 +180,11 @@ class RiserConfig:
                                   unit="px", min=1, max=100)
     plateau_context_px: int = param(4, help="rows (at 320 px width) above and below a run whose "
                                     "heights tell the rise", unit="px", min=1, max=50)
+    plateau_max_depth_m: float = param(
+        4.5, help="pixels deeper than this are not searched: beyond it a whole step changes "
+        "disparity by under 0.4 px on a 320 px wide cloud, and the riser rows found there gave a "
+        "far flight an obstacle's upright face before it was seen as stairs", unit="m", min=0.5,
+        max=50.0)
 
 
 @dataclass(frozen=True)

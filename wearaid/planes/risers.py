@@ -176,6 +176,6 @@ def plateau_risers(
         np.ascontiguousarray(rotation[2], dtype=np.float64), float(fy),
         max(1, round(cfg.plateau_half_window_px * scale)), cfg.plateau_tolerance,
         max(1, round(cfg.plateau_min_rows * scale)), max(1, round(cfg.plateau_context_px * scale)),
-        cfg.min_rise_m, cfg.max_rise_m, LABEL_VERTICAL,
+        cfg.min_rise_m, cfg.max_rise_m, LABEL_VERTICAL, cfg.plateau_max_depth_m,
     )
     return out
