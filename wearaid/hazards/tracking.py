@@ -121,6 +121,7 @@ def update_tracks(
     """
     frame = state.frame + 1
     tracks = [_climbed(_predict(tr, t_s)) for tr in state.tracks]
+    predicted = list(tracks)
     used: set[int] = set()
     next_id = state.next_id
     # Greedy association, nearest pairs first.
@@ -143,8 +144,13 @@ def update_tracks(
         tracks[ti] = _absorb(tracks[ti], seen, t_s, frame, config)
     # A flight up seen twice in one frame (its nearest riser, and a farther one as a flight of
     # its own) is one flight: the second sighting, within the flight's gate once taken back to
-    # its nearest riser, starts no track (as one, merged in, it would move the flight there).
-    flights_seen = {oi for _, oi, ti, _ in pairs if ti in used and _flight_up(tracks[ti])}
+    # its nearest riser and not nearer than the flight, starts no track (as one, merged in, it
+    # would move the flight to the farther riser). A sighting nearer than the flight by half a
+    # tread or more is its nearest riser: as before, it starts a track that the merge joins.
+    flights_seen = {oi for _, oi, ti, _ in pairs
+                    if ti in used and _flight_up(predicted[ti])
+                    and observations[oi].z_m > predicted[ti].z_m
+                    - 0.5 * (predicted[ti].tread_m or _TREAD_M)}
     for oi, ob in enumerate(observations):
         if oi in matched_obs or oi in flights_seen:
             continue
