@@ -389,6 +389,32 @@ def test_a_flight_up_seen_twice_in_a_frame_stays_at_its_nearest_riser() -> None:
     assert worst < 0.1, worst
 
 
+def test_a_nearer_sighting_of_a_flight_up_brings_it_nearer() -> None:
+    """A flight held too far (its first frames saw a farther riser) and then seen at its true
+    first riser beside a farther one: the nearer sighting is the nearest riser and the flight
+    follows it; dropping it as a second sighting had held stairs_up 0.2-0.45 m too far."""
+    cfg = TrackingConfig()
+    state = TrackerState()
+    tread = 0.3
+    errors = []
+    for i in range(40):
+        t = i / 15
+        first = 4.5 - 0.8 * t
+        if i < 6:  # the first frames see only the second riser
+            obs = [Observation(HazardType.STAIRS_UP, 0.0, first + tread, 0.51, 2.0, 0.9, steps=3,
+                               riser_m=0.17, tread_m=tread)]
+        else:
+            obs = [Observation(HazardType.STEP_UP, 0.0, first, 0.17, 2.0, 0.8),
+                   Observation(HazardType.STAIRS_UP, 0.0, first + tread, 0.51, 2.0, 0.8,
+                               steps=3, riser_m=0.17, tread_m=tread)]
+        state, out = update_tracks(state, obs, t, cfg)
+        flights = [h for h in out if h.type == HazardType.STAIRS_UP]
+        if i >= 20:
+            assert len(flights) == 1
+            errors.append(abs(flights[0].distance_m - first))
+    assert max(errors) < 0.1, max(errors)
+
+
 def _far_flight_walk(other_height_m: float) -> tuple[list[list[Hazard]], set[int]]:
     """A flight 5 m ahead seen first as an obstacle rising 0.8 m, with something of
     ``other_height_m`` standing on its second tread all along; from the tenth frame on the

@@ -147,10 +147,14 @@ def update_tracks(
     # its nearest riser and not nearer than the flight, starts no track (as one, merged in, it
     # would move the flight to the farther riser). A sighting nearer than the flight by half a
     # tread or more is its nearest riser: as before, it starts a track that the merge joins.
-    flights_seen = {oi for _, oi, ti, _ in pairs
-                    if ti in used and _flight_up(predicted[ti])
-                    and observations[oi].z_m > predicted[ti].z_m
-                    - 0.5 * (predicted[ti].tread_m or _TREAD_M)}
+    flights_seen: dict[int, int] = {}
+    for _, oi, ti, _ in pairs:
+        if (oi not in matched_obs and oi not in flights_seen and ti in used
+                and _flight_up(predicted[ti]) and observations[oi].z_m > predicted[ti].z_m
+                - 0.5 * (predicted[ti].tread_m or _TREAD_M)):
+            flights_seen[oi] = ti
+    for oi, ti in flights_seen.items():  # still a sighting of the flight: its type counts
+        tracks[ti] = replace(tracks[ti], types=(*tracks[ti].types[-19:], observations[oi].type))
     for oi, ob in enumerate(observations):
         if oi in matched_obs or oi in flights_seen:
             continue
