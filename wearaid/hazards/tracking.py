@@ -233,10 +233,11 @@ def _obstacles_into_flights(tracks: list[Track], cfg: TrackingConfig) -> list[Tr
     (what was reported first as an obstacle is the same hazard, now known to be stairs). An
     obstacle reaching higher than the flight's top (a person on the stairs) stays an obstacle.
     """
-    flights = [t for t in tracks if t.family == "up" and t.type == HazardType.STAIRS_UP]
-    if not flights:
+    is_flight = [t.family == "up" and t.type == HazardType.STAIRS_UP for t in tracks]
+    if not any(is_flight):
         return tracks
-    out = [t for t in tracks if t.family != "up" or t.type != HazardType.STAIRS_UP]
+    flights = [t for t, f in zip(tracks, is_flight, strict=True) if f]
+    out = [t for t, f in zip(tracks, is_flight, strict=True) if not f]
     for flight in flights:
         joined = [t for t in out if t.family == "obstacle" and t.type == HazardType.OBSTACLE
                   and _on_flight(t, flight, cfg)]

@@ -289,14 +289,18 @@ def _fitted_tilt_only(
     cells each straddle a tread and a riser, is voted into one 30 degree slope although its
     fitted normals lie anywhere from level to upright; a real slope is tilted in its own fits.
     """
-    tilted = (peaks > cfg.horizontal_max_deg) & (peaks < cfg.vertical_min_deg)
-    if not np.any(tilted):
+    def tilted(angle: NDArray[np.float64]) -> NDArray[np.bool_]:
+        between: NDArray[np.bool_] = ((angle > cfg.horizontal_max_deg)
+                                      & (angle < cfg.vertical_min_deg))
+        return between
+
+    if not np.any(tilted(peaks)):
         return peaks
     own = fits.is_stick
     fitted = _angle_peaks(_angle_to_up(fits.normals[own], up),
                           fits.counts[own].astype(np.float64), cfg)
-    fitted_tilt = fitted[(fitted > cfg.horizontal_max_deg) & (fitted < cfg.vertical_min_deg)]
-    keep = ~tilted | np.array(
+    fitted_tilt = fitted[tilted(fitted)]
+    keep = ~tilted(peaks) | np.array(
         [bool(np.any(np.abs(fitted_tilt - p) <= cfg.azimuth_window_deg)) for p in peaks]
     )
     kept: NDArray[np.float64] = peaks[keep]
