@@ -62,6 +62,7 @@ depth:
   border_margin_px: 2
   dither_px: 0.5               # two matches half a pixel apart, averaged (cancels pixel locking)
   dither_agreement_px: 1.0
+  dither_flip: false           # true: the second match upside down (cancels the paths' lag toward rows above)
   mode: sgbm_3way
   process_width_px: 320        # a 640x480 pair is matched at 320x240, and fine_rows of it (the next
   fine_rows: [0.45, 1.0]       #   1-3 m) again at 640x480, folded in; 0: at the camera's own size

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wearaid.cli import main
 from wearaid.config import CONFIG_DIR, load_config
@@ -77,6 +80,55 @@ def test_dithered_matching_undoes_sgbms_pixel_locking() -> None:
     assert locked["once"] > 0.40  # measured 0.45
     assert locked["dithered"] < locked["once"] - 0.08  # measured 0.32
     assert error["dithered"] < 0.9 * error["once"]
+
+
+def _ramp_pair(disparity_at_row: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+               size: tuple[int, int] = (320, 240)) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """A textured rectified pair whose disparity changes down the rows only, each pixel the
+    mean of 4 x 4 samples (the right image sees the left's texture ``d`` pixels further on)."""
+    width, height, k = size[0], size[1], 4
+    rng = np.random.default_rng(0)
+    texture = rng.uniform(0.0, 255.0, (height * k, (width + 64) * k)).astype(np.float32)
+    texture = cv2.GaussianBlur(texture, (0, 0), 3.0)
+    texture = (texture - texture.mean()) / texture.std() * 30.0 + 120.0
+    fine_x = (np.arange(width * k) + 0.5) / k - 0.5
+    sub_rows = (np.arange(height * k) + 0.5) / k - 0.5
+    shift = disparity_at_row(sub_rows)
+    grid = np.arange(texture.shape[1]) / k - 32.0
+    left = np.stack([np.interp(fine_x, grid, row) for row in texture])
+    right = np.stack([np.interp(fine_x + d, grid, row)
+                      for row, d in zip(texture, shift, strict=True)])
+
+    def area(image: NDArray[np.float64]) -> NDArray[np.uint8]:
+        mean = image.reshape(height, k, width, k).mean(axis=(1, 3))
+        return np.clip(np.rint(mean), 0, 255).astype(np.uint8)
+
+    return area(left), area(right)
+
+
+def test_the_flipped_second_match_cancels_the_paths_lag_toward_the_rows_above() -> None:
+    """SGBM's one-pass paths come from above: on a ramp of disparity down the rows each match
+    reads the disparity of rows above it, too low where it grows downwards and too high where
+    it falls. The second match upside down lags the other way."""
+    calib = StereoCalibration.ideal(320, 240, 66.0, 0.12)
+    slope = 0.075  # px per row: level ground 1.6 m below a 0.12 m baseline
+    rows = np.arange(24, 216)
+    lag = {}
+    for flip in (False, True):
+        stage = DepthStage(calib, replace(CONFIG.depth, dither_flip=flip))
+        errors = []
+        for sign, start in ((1.0, 2.0), (-1.0, 20.0)):
+            def ramp(v: NDArray[np.float64], s: float = sign, d0: float = start
+                     ) -> NDArray[np.float64]:
+                return d0 + s * slope * v
+            left, right = _ramp_pair(ramp)
+            disp = stage.disparity(left, right)
+            measured = np.nanmedian(disp[rows, 80:300], axis=1)
+            errors.append(float(np.mean(measured - ramp(rows.astype(np.float64)))))
+        # in rows: how far above its own row each estimate reads, the same on both ramps
+        lag[flip] = (errors[1] - errors[0]) / (2 * slope)
+    assert lag[False] > 0.4  # measured 0.72 rows
+    assert abs(lag[True]) < 0.15  # -0.02
 
 
 def test_bad_images_name_the_input() -> None:

@@ -60,6 +60,12 @@ class DepthConfig:
         1.0, help="with dither_px, a pixel is kept only where the two matches agree this well",
         unit="px", min=0.0, max=16.0,
     )
+    dither_flip: bool = param(
+        False, help="with dither_px, the second match runs on the pair turned upside down: "
+        "SGBM's one-pass paths all come from above, so a match lags toward the rows above "
+        "(most where texture is faint); the flipped one lags the other way and the mean "
+        "cancels it",
+    )
     mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
     process_width_px: int = param(
         320, help="clouds are made about this wide: a wider camera's rectified pair is matched "

@@ -232,10 +232,23 @@ class DepthStage:
         by a quarter of the offset each way (both runs resampled alike) moves the locking
         points by half a pixel between the runs, and the mean cancels the bias's main part.
         Where the runs disagree by more than ``dither_agreement_px`` the pixel is unknown.
+
+        With ``dither_flip`` the second run matches the pair upside down. OpenCV's one-pass
+        modes aggregate costs only along paths that come from above (and from the sides), so
+        each estimate lags toward the rows above it: by about 0.4-0.8 rows on a textured
+        ramp, by a row or more on faint texture (a shaded riser takes the tread above's
+        depth). Upside down the paths come from below and the lag reverses; the mean cancels
+        it, and a pixel the two path orders disagree on is dropped.
         """
         q = self.config.dither_px / 4.0
         a = self._match(_shift(left, q), _shift(right, -q), matcher) - np.float32(2 * q)
-        b = self._match(_shift(left, -q), _shift(right, q), matcher) + np.float32(2 * q)
+        b_left, b_right = _shift(left, -q), _shift(right, q)
+        if self.config.dither_flip:
+            flipped = self._match(np.ascontiguousarray(b_left[::-1]),
+                                  np.ascontiguousarray(b_right[::-1]), matcher)
+            b = flipped[::-1] + np.float32(2 * q)
+        else:
+            b = self._match(b_left, b_right, matcher) + np.float32(2 * q)
         with np.errstate(invalid="ignore"):
             agree = np.abs(a - b) <= self.config.dither_agreement_px
         return np.where(agree, 0.5 * (a + b), np.nan).astype(np.float32)
