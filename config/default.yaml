@@ -78,12 +78,12 @@ planes:
     passes: 2, self_weight: 1.0, confident_residual_m: 0.002, confident_self_weight: 10.0, outlier_saliency: 0.1}
   clustering: {up_correction_max_deg: 6.0, up_min_plane_points: 2000, up_step_band_m: 0.4, step_rise_m: [0.04, 0.3], up_near_range_m: 3.0,
     up_min_span_m: 0.6, up_strip_correction_max_deg: 1.0, up_fit_points: 6000, up_recluster_deg: 1.0,
-    candidates: 5, angle_bin_deg: 1.0, horizontal_max_deg: 20.0, vertical_min_deg: 70.0, tilted_min_share: 0.5,
+    candidates: 5, angle_bin_deg: 1.0, horizontal_max_deg: 20.0, vertical_min_deg: 70.0, tilted_min_share: 0.5, tilted_prominence: 1.25,
     azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.04,
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
     min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
   risers: {enabled: true, min_rise_m: 0.04, max_rise_m: 0.30, min_level_points: 300, min_columns: 12,
-    max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0, plateau_enabled: true, plateau_min_tilt_deg: 10.0,
+    max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0, plateau_enabled: true, plateau_min_tilt_deg: 10.0, plateau_upright_max_deg: 60.0,
     plateau_half_window_px: 3, plateau_tolerance: 0.3, plateau_min_rows: 3, plateau_context_px: 4,
     plateau_max_depth_m: 4.5}
   prior_pitch_deg: 30.0

@@ -19,9 +19,20 @@ from wearaid.config import CONFIG_DIR, load_config
 from wearaid.errors import DataError
 from wearaid.evaluate.planes import misclassification
 from wearaid.planes.config import PlanesConfig, TensorVotingConfig
-from wearaid.planes.detector import HORIZONTAL, VERTICAL, detect_planes
+from wearaid.planes.detector import (
+    HORIZONTAL,
+    VERTICAL,
+    Plane,
+    _angle_peaks,
+    _angle_to_up,
+    _fitted_tilt_only,
+    detect_planes,
+)
+from wearaid.planes.geometry import body_rotation
+from wearaid.planes.risers import plateau_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
+    VoxelFits,
     cell_size_px,
     fit_voxels,
     plane_from_abc,
@@ -203,6 +214,38 @@ def test_a_real_slope_keeps_its_tilted_cluster() -> None:
     assert on_slope.sum() > 20000
     model = detect_planes(points, CONFIG.planes, up, K=K)
     assert np.mean(model.labels[on_slope] == LABEL_OTHER) > 0.85
+
+
+def _fits_at_angles(angle_weight: list[tuple[float, int]]) -> VoxelFits:
+    """Stick voxels whose normals stand the given angles from up (0, -1, 0), with counts."""
+    tilt = np.radians([a for a, _ in angle_weight])
+    normals = np.stack([np.zeros_like(tilt), -np.cos(tilt), -np.sin(tilt)], axis=1)
+    n = len(tilt)
+    return VoxelFits(cell=12, rows=1, cols=n, cell_of=np.arange(n), sums=np.zeros((n, 10)),
+                     centroids=np.zeros((n, 3)), normals=normals,
+                     counts=np.array([w for _, w in angle_weight], dtype=np.int64),
+                     residual_m=np.zeros(n), is_stick=np.ones(n, dtype=bool),
+                     pixel_voxel=np.zeros((1, 1), dtype=np.int32))
+
+
+def test_a_tilted_cluster_needs_a_hump_of_its_own_in_the_fits() -> None:
+    # A flight's straddling cells: fits falling away from level (e^-a/20 per degree) with a
+    # ripple at 23-25 degrees that is a local maximum holding half the votes within the
+    # window, as the share rule asks, but stands only 6% above the valley before it.
+    up = np.array([0.0, -1.0, 0.0])
+    cfg = CONFIG.planes.clustering
+    voted = np.array([2.5, 24.5])
+    shoulder = _fits_at_angles([(a + 0.5, round(100 * math.exp(-a / 20)
+                                                 + (20 if 23 <= a <= 25 else 0)))
+                                for a in range(61)])
+    own = _angle_peaks(_angle_to_up(shoulder.normals, up), shoulder.counts * 1.0, cfg)
+    assert np.any((own > 20) & (own < 70))  # a tilted peak by the share rule alone
+    assert list(_fitted_tilt_only(voted, shoulder, up, cfg)) == [2.5]
+    # A real slope beside level ground: a hump of its own, well clear of the valley.
+    hump = _fits_at_angles([(a + 0.5, round(100 * math.exp(-a / 3)
+                                            + 60 * math.exp(-0.5 * ((a - 24) / 4) ** 2)))
+                            for a in range(61)])
+    assert list(_fitted_tilt_only(voted, hump, up, cfg)) == [2.5, 24.5]
 
 
 def _sums_of(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -564,6 +607,36 @@ def test_risers_are_found_inside_treads_fitted_tilted() -> None:
     assert results[False][0] > 0.10 and results[False][1] < 0.55  # measured 0.112, 0.52
     assert results[True][0] < 0.085 and results[True][1] > 0.65  # 0.073, 0.72
     assert results[True][2] >= results[False][2] - 0.005  # the treads keep their class
+
+
+def test_an_upright_fitted_far_from_upright_is_searched_as_a_level() -> None:
+    # The same four steps, all of the flight in one plane that the clustering called upright
+    # although it was fitted 50 degrees from level: its treads become level and its risers
+    # are found again; a plane fitted 80 degrees from level, as a wall may be, is left alone.
+    edges = [3.0 + 0.3 * i for i in range(4)]
+    points, truth, up, K = stepped_cloud(edges, [0.17 * (i + 1) for i in range(4)],
+                                         noise_at_1m=0.004, seed=3)
+    rotation = body_rotation(up)
+    height = points @ rotation[1] + 1.6
+    with np.errstate(invalid="ignore"):
+        flight = (height > 0.03) & (height < 0.66) & (points[..., 2] < 4.5)  # the searched
+    seg_img = np.where(flight, 0, -1).astype(np.int32)
+    labels = np.where(flight, LABEL_VERTICAL, truth).astype(np.uint8)
+    zero = np.zeros(3)
+
+    def relabelled(tilt_deg: float) -> NDArray[np.uint8]:
+        plane = Plane(id=0, normal=np.array([0.0, 0.0, -1.0]), offset=3.0, cls=VERTICAL,
+                      n_points=int(flight.sum()), centroid_body=zero, extent_min_body=zero,
+                      extent_max_body=zero, area_m2=1.0, height_m=0.3, tilt_deg=tilt_deg)
+        return plateau_risers(points, seg_img, [plane], labels, rotation, float(K[1, 1]),
+                              CONFIG.planes.risers)
+
+    slumped = relabelled(50.0)
+    assert np.mean(labels[flight] != truth[flight]) > 0.38  # all upright: measured 0.394
+    assert np.mean(slumped[flight] != truth[flight]) < 0.26  # 0.235
+    assert np.mean(slumped[flight & (truth == LABEL_HORIZONTAL)] == LABEL_HORIZONTAL) > 0.95
+    assert np.mean(slumped[flight & (truth == LABEL_VERTICAL)] == LABEL_VERTICAL) > 0.55  # 0.62
+    assert np.array_equal(relabelled(80.0), labels)
 
 
 def test_level_ground_is_not_searched_for_risers() -> None:

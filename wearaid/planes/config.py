@@ -107,6 +107,10 @@ class ClusterConfig:
                                     "vertical", unit="deg", min=45.0, max=89.0)
     tilted_min_share: float = param(0.5, help="a tilted orientation cluster (neither level nor "
                                     "upright) needs this share of all votes", min=0.0, max=1.0)
+    tilted_prominence: float = param(1.25, help="after voting, a tilted cluster is kept only "
+                                     "where the voxels' own fits have a tilted peak this many "
+                                     "times the valley between it and the level or upright "
+                                     "peak", min=1.0, max=10.0)
     azimuth_bin_deg: float = param(3.0, help="bin of the vertical planes' azimuth histogram",
                                    unit="deg", min=0.5, max=30.0)
     azimuth_window_deg: float = param(15.0, help="vertical voxels within this azimuth of a "
@@ -170,6 +174,10 @@ class RiserConfig:
         "facing the walker, between a rise of min_rise_m-max_rise_m")
     plateau_min_tilt_deg: float = param(10.0, help="a level plane this far from level is "
                                         "searched for risers", unit="deg", min=0.0, max=45.0)
+    plateau_upright_max_deg: float = param(
+        60.0, help="an upright plane fitted no further than this from level (30 deg or more "
+        "off upright: no wall) is a tread and a riser fitted as one: it is searched as a level",
+        unit="deg", min=45.0, max=90.0)
     plateau_half_window_px: int = param(3, help="rows (at 320 px width) each side of a pixel "
                                         "over which its inverse depth's slope is fitted",
                                         unit="px", min=1, max=50)

@@ -243,14 +243,10 @@ def _angle_to_up(normals: NDArray[np.float64], up: NDArray[np.float64]) -> NDArr
     return angle
 
 
-def _angle_peaks(
+def _angle_histogram(
     angle_deg: NDArray[np.float64], weights: NDArray[np.float64], cfg: ClusterConfig
-) -> NDArray[np.float64]:
-    """Hough voting on the angle to up: the orientation clusters' angles, ascending.
-
-    The level and upright peaks are looked for near 0 and 90 degrees; a third, tilted cluster
-    (a steep ramp, a sloped roof) is kept only where it gathers a real share of the votes.
-    """
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The bins' centres and the smoothed, weighted histogram of the angles to up."""
     n_bins = max(1, round(90.0 / cfg.angle_bin_deg))
     hist = np.bincount(np.minimum((angle_deg / 90.0 * n_bins).astype(np.int64), n_bins - 1),
                        weights=weights, minlength=n_bins)
@@ -260,8 +256,21 @@ def _angle_peaks(
     # Reflect at 0 and 90 degrees: the angle of an axis folds there.
     pad = len(taps) // 2
     padded = np.concatenate([hist[pad:0:-1], hist, hist[-2 : -pad - 2 : -1]])
-    smooth = np.convolve(padded, kernel, mode="same")[pad : pad + n_bins]
-    centres = (np.arange(n_bins) + 0.5) * 90.0 / n_bins
+    smooth: NDArray[np.float64] = np.convolve(padded, kernel, mode="same")[pad : pad + n_bins]
+    centres: NDArray[np.float64] = (np.arange(n_bins) + 0.5) * 90.0 / n_bins
+    return centres, smooth
+
+
+def _angle_peaks(
+    angle_deg: NDArray[np.float64], weights: NDArray[np.float64], cfg: ClusterConfig
+) -> NDArray[np.float64]:
+    """Hough voting on the angle to up: the orientation clusters' angles, ascending.
+
+    The level and upright peaks are looked for near 0 and 90 degrees; a third, tilted cluster
+    (a steep ramp, a sloped roof) is kept only where it gathers a real share of the votes.
+    """
+    centres, smooth = _angle_histogram(angle_deg, weights, cfg)
+    n_bins = len(centres)
     total = float(weights.sum())
     peaks: list[float] = []
     level = centres <= cfg.horizontal_max_deg
@@ -297,11 +306,18 @@ def _fitted_tilt_only(
     if not np.any(tilted(peaks)):
         return peaks
     own = fits.is_stick
-    fitted = _angle_peaks(_angle_to_up(fits.normals[own], up),
-                          fits.counts[own].astype(np.float64), cfg)
-    fitted_tilt = fitted[tilted(fitted)]
+    angle, weight = _angle_to_up(fits.normals[own], up), fits.counts[own].astype(np.float64)
+    fitted = _angle_peaks(angle, weight, cfg)
+    # Its own tilted peak must stand clear of the valley between it and the level (and the
+    # upright) peak: a flight's straddling cells fall away from level without a second hump.
+    centres, smooth = _angle_histogram(angle, weight, cfg)
+    at = np.searchsorted(centres, fitted)
+    fitted_tilt = [float(fitted[i]) for i in np.flatnonzero(tilted(fitted))
+                   if all(smooth[at[i]] >= cfg.tilted_prominence
+                          * smooth[min(at[i], at[j]):max(at[i], at[j]) + 1].min()
+                          for j in np.flatnonzero(~tilted(fitted)))]
     keep = ~tilted(peaks) | np.array(
-        [bool(np.any(np.abs(fitted_tilt - p) <= cfg.azimuth_window_deg)) for p in peaks]
+        [any(abs(t - p) <= cfg.azimuth_window_deg for t in fitted_tilt) for p in peaks]
     )
     kept: NDArray[np.float64] = peaks[keep]
     return kept

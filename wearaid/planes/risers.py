@@ -155,22 +155,35 @@ def plateau_risers(
     """The labels with risers found inside levels fitted tilted.
 
     Three metres away or more a tread and the riser above it fall into the same cells and are
-    fitted as one plane 15-45° from level, which the clustering still calls a level: no two
-    levels meet there for :func:`render_risers`. The points keep the shape, though: down a
-    column, inverse depth climbs steadily along a tread and stays nearly constant on a face
-    facing the walker (each slope is exact: see ``_kernels.plateau_risers``). Inside such a
-    plane only, runs of rows with a riser's slope, between a step's rise, become riser; level
-    ground, whose planes are level, is never searched.
+    fitted as one plane 15-45° from level, which the clustering still calls a level (or, fitted
+    45-60° from level, an upright): no two levels meet there for :func:`render_risers`. The
+    points keep the shape, though: down a column, inverse depth climbs steadily along a tread
+    and stays nearly constant on a face facing the walker (each slope is exact: see
+    ``_kernels.plateau_risers``). Inside such a plane only, runs of rows with a riser's slope,
+    between a step's rise, become riser, and the rest of such an upright plane tread; level
+    ground, whose planes are level, and walls, whose planes are upright, are never searched.
     """
     if not cfg.enabled or not cfg.plateau_enabled or not planes:
         return labels
+    # (tables one longer: pixels of no segment, -1, read the last entry, False)
     tilted = np.array([p.cls == LABEL_HORIZONTAL and p.tilt_deg >= cfg.plateau_min_tilt_deg
                        for p in planes] + [False])
-    suspicious = tilted[seg_img] & (labels == LABEL_HORIZONTAL)  # seg -1 reads the last: False
-    if not suspicious.any():
-        return labels
-    scale = seg_img.shape[1] / 320.0
+    slumped = np.array([p.cls == LABEL_VERTICAL and p.tilt_deg <= cfg.plateau_upright_max_deg
+                        for p in planes] + [False])
     out = labels.copy()
+    # An upright plane fitted far from upright is searched as a level where the search
+    # reaches (below the camera, nearer than plateau_max_depth_m): its riser rows are found
+    # again below, the rest is tread.
+    searched = slumped[seg_img] & (labels == LABEL_VERTICAL)
+    if searched.any():
+        with np.errstate(invalid="ignore"):
+            searched &= ((points[..., 2] <= cfg.plateau_max_depth_m)
+                         & (points @ rotation[1].astype(np.float32) < -0.05))
+        out[searched] = LABEL_HORIZONTAL
+    suspicious = (tilted | slumped)[seg_img] & (out == LABEL_HORIZONTAL)
+    if not suspicious.any():
+        return out
+    scale = seg_img.shape[1] / 320.0
     _kernels.plateau_risers(
         points, suspicious, out, np.ascontiguousarray(rotation[1], dtype=np.float64),
         np.ascontiguousarray(rotation[2], dtype=np.float64), float(fy),
