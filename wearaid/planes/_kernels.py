@@ -574,7 +574,7 @@ def plateau_risers(
     pts: NDArray[np.float32], suspicious: NDArray[np.bool_], labels: NDArray[np.uint8],
     up: NDArray[np.float64], fwd: NDArray[np.float64], fy: float, half_window: int,
     tolerance: float, min_rows: int, context: int, min_rise: float, max_rise: float,
-    vertical: int, max_depth: float,
+    vertical: int, max_depth: float, min_below: float,
 ) -> int:
     """Label as ``vertical`` the runs of ``suspicious`` pixels down each column whose inverse
     depth w = 1/z keeps a riser's slope, between a rise of ``min_rise``-``max_rise``.
@@ -584,7 +584,8 @@ def plateau_risers(
     stereo's noise is nearly uniform). Each pixel's slope is fitted over ``half_window`` rows
     each side; a run of at least ``min_rows`` pixels nearer the riser's slope than ``tolerance``
     of the gap between the two, whose ``context`` pixels above stand ``min_rise``-``max_rise``
-    higher than those below, is a riser; pixels deeper than ``max_depth`` are not searched.
+    higher than those below, is a riser; pixels deeper than ``max_depth``, or less than
+    ``min_below`` below the camera, are not searched.
     Changes ``labels`` in place; returns the pixels changed.
     """
     height, width = suspicious.shape
@@ -602,7 +603,7 @@ def plateau_risers(
             px, py = pts[r, c, 0], pts[r, c, 1]
             h = up[0] * px + up[1] * py + up[2] * z
             h_col[r] = h
-            if not suspicious[r, c] or h > -0.05 or z > max_depth:
+            if not suspicious[r, c] or h > -min_below or z > max_depth:
                 continue
             d = fwd[0] * px + fwd[1] * py + fwd[2] * z
             if d <= 0.05:

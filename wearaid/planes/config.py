@@ -193,6 +193,10 @@ class RiserConfig:
         "disparity by under 0.4 px on a 320 px wide cloud, and the riser rows found there gave a "
         "far flight an obstacle's upright face before it was seen as stairs", unit="m", min=0.5,
         max=50.0)
+    plateau_min_below_camera_m: float = param(
+        0.05, help="pixels less than this below the camera are not searched (a step's treads "
+        "and risers lie below the eye; a sign or an awning above it is no flight)", unit="m",
+        min=0.0, max=2.0)
 
 
 @dataclass(frozen=True)

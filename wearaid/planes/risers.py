@@ -172,13 +172,14 @@ def plateau_risers(
                         for p in planes] + [False])
     out = labels.copy()
     # An upright plane fitted far from upright is searched as a level where the search
-    # reaches (below the camera, nearer than plateau_max_depth_m): its riser rows are found
-    # again below, the rest is tread.
+    # reaches (plateau_min_below_camera_m below the camera, nearer than plateau_max_depth_m):
+    # its riser rows are found again below, the rest is tread.
     searched = slumped[seg_img] & (labels == LABEL_VERTICAL)
     if searched.any():
         with np.errstate(invalid="ignore"):
             searched &= ((points[..., 2] <= cfg.plateau_max_depth_m)
-                         & (points @ rotation[1].astype(np.float32) < -0.05))
+                         & (points @ rotation[1].astype(np.float32)
+                            < -cfg.plateau_min_below_camera_m))
         out[searched] = LABEL_HORIZONTAL
     suspicious = (tilted | slumped)[seg_img] & (out == LABEL_HORIZONTAL)
     if not suspicious.any():
@@ -190,5 +191,6 @@ def plateau_risers(
         max(1, round(cfg.plateau_half_window_px * scale)), cfg.plateau_tolerance,
         max(1, round(cfg.plateau_min_rows * scale)), max(1, round(cfg.plateau_context_px * scale)),
         cfg.min_rise_m, cfg.max_rise_m, LABEL_VERTICAL, cfg.plateau_max_depth_m,
+        cfg.plateau_min_below_camera_m,
     )
     return out
