@@ -270,6 +270,14 @@ def _angle_peaks(
     (a steep ramp, a sloped roof) is kept only where it gathers a real share of the votes.
     """
     centres, smooth = _angle_histogram(angle_deg, weights, cfg)
+    return _histogram_peaks(centres, smooth, angle_deg, weights, cfg)
+
+
+def _histogram_peaks(
+    centres: NDArray[np.float64], smooth: NDArray[np.float64], angle_deg: NDArray[np.float64],
+    weights: NDArray[np.float64], cfg: ClusterConfig,
+) -> NDArray[np.float64]:
+    """:func:`_angle_peaks` of an angle histogram already made (by :func:`_angle_histogram`)."""
     n_bins = len(centres)
     total = float(weights.sum())
     peaks: list[float] = []
@@ -307,15 +315,18 @@ def _fitted_tilt_only(
         return peaks
     own = fits.is_stick
     angle, weight = _angle_to_up(fits.normals[own], up), fits.counts[own].astype(np.float64)
-    fitted = _angle_peaks(angle, weight, cfg)
+    centres, smooth = _angle_histogram(angle, weight, cfg)
+    fitted = _histogram_peaks(centres, smooth, angle, weight, cfg)
     # Its own tilted peak must stand clear of the valley between it and the level (and the
     # upright) peak: a flight's straddling cells fall away from level without a second hump.
-    centres, smooth = _angle_histogram(angle, weight, cfg)
-    at = np.searchsorted(centres, fitted)
-    fitted_tilt = [float(fitted[i]) for i in np.flatnonzero(tilted(fitted))
-                   if all(smooth[at[i]] >= cfg.tilted_prominence
-                          * smooth[min(at[i], at[j]):max(at[i], at[j]) + 1].min()
-                          for j in np.flatnonzero(~tilted(fitted)))]
+    at = np.searchsorted(centres, fitted)  # the peaks are bin centres
+    others = at[~tilted(fitted)]
+
+    def stands_clear(i: int) -> bool:
+        return all(smooth[i] >= cfg.tilted_prominence * smooth[min(i, j):max(i, j) + 1].min()
+                   for j in others)
+
+    fitted_tilt = [float(centres[i]) for i in at[tilted(fitted)] if stands_clear(int(i))]
     keep = ~tilted(peaks) | np.array(
         [any(abs(t - p) <= cfg.azimuth_window_deg for t in fitted_tilt) for p in peaks]
     )

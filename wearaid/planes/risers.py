@@ -174,13 +174,13 @@ def plateau_risers(
     # An upright plane fitted far from upright is searched as a level where the search
     # reaches (plateau_min_below_camera_m below the camera, nearer than plateau_max_depth_m):
     # its riser rows are found again below, the rest is tread.
-    searched = slumped[seg_img] & (labels == LABEL_VERTICAL)
-    if searched.any():
+    idx = np.flatnonzero(slumped[seg_img] & (labels == LABEL_VERTICAL))
+    if len(idx):
+        p = points.reshape(-1, 3)[idx]  # only those pixels: the whole cloud is 77k points
         with np.errstate(invalid="ignore"):
-            searched &= ((points[..., 2] <= cfg.plateau_max_depth_m)
-                         & (points @ rotation[1].astype(np.float32)
-                            < -cfg.plateau_min_below_camera_m))
-        out[searched] = LABEL_HORIZONTAL
+            reached = ((p[:, 2] <= cfg.plateau_max_depth_m)
+                       & (p @ rotation[1].astype(np.float32) < -cfg.plateau_min_below_camera_m))
+        out.reshape(-1)[idx[reached]] = LABEL_HORIZONTAL
     suspicious = (tilted | slumped)[seg_img] & (out == LABEL_HORIZONTAL)
     if not suspicious.any():
         return out
