@@ -83,7 +83,10 @@ planes:
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
     min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0}
   risers: {enabled: true, min_rise_m: 0.04, max_rise_m: 0.30, min_level_points: 300, min_columns: 12,
-    max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0, plateau_enabled: true, plateau_min_tilt_deg: 10.0, plateau_upright_max_deg: 60.0,
+    max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0,
+    flight_enabled: true, flight_min_steps: 3, flight_rise_m: [0.09, 0.22], flight_tolerance_m: 0.03,
+    flight_face_tolerance_m: 0.25,
+    plateau_enabled: true, plateau_min_tilt_deg: 10.0, plateau_upright_max_deg: 60.0,
     plateau_half_window_px: 3, plateau_tolerance: 0.3, plateau_min_rows: 3, plateau_context_px: 4,
     plateau_max_depth_m: 4.5, plateau_min_below_camera_m: 0.05}
   prior_pitch_deg: 30.0

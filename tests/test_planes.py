@@ -29,7 +29,7 @@ from wearaid.planes.detector import (
     detect_planes,
 )
 from wearaid.planes.geometry import body_rotation
-from wearaid.planes.risers import plateau_risers
+from wearaid.planes.risers import _flight_levels, plateau_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
     VoxelFits,
@@ -586,9 +586,57 @@ def test_cell_candidates_list_own_planes_then_neighbours_without_repeats() -> No
                 assert cand[r * cols + c].tolist() == expected
 
 
-def _plateau(enabled: bool) -> PlanesConfig:
+def _plateau(enabled: bool, flight: bool = False) -> PlanesConfig:
     return dataclasses.replace(CONFIG.planes, risers=dataclasses.replace(
-        CONFIG.planes.risers, plateau_enabled=enabled))
+        CONFIG.planes.risers, plateau_enabled=enabled, flight_enabled=flight))
+
+
+def _flight_heights(treads_m: list[float], per_tread: int, sigma_m: float,
+                    seed: int) -> NDArray[np.float32]:
+    rng = np.random.default_rng(seed)
+    return np.concatenate([rng.normal(h, sigma_m, per_tread) for h in treads_m]).astype(
+        np.float32)
+
+
+def test_a_regular_flight_merges_a_split_tread_and_takes_its_steps_heights() -> None:
+    # Measured on stairs_up at 3.5 s (seed 0): the tread at 18 cm came out as two levels, at
+    # 15.4 and 24.2 cm, the one at 54 cm as 51.9 and 54.9. The points' heights are spread 3 cm
+    # about the true treads (smeared risers).
+    level_h = np.array([0.0, 0.154, 0.242, 0.364, 0.519, 0.549, 0.719])
+    heights = _flight_heights([0.0, 0.18, 0.36, 0.54, 0.72], 3000, 0.03, seed=4)
+    found = _flight_levels(level_h, heights, CONFIG.planes.risers)
+    assert found is not None
+    step, step_h = found
+    assert step.tolist() == [0, 1, 1, 2, 3, 3, 4]
+    assert np.allclose(step_h, [0.0, 0.18, 0.36, 0.54, 0.72], atol=0.01)
+
+
+def test_levels_at_no_regular_rise_are_no_flight() -> None:
+    # Ground, a 12 cm curb and a 50 cm wall top: three levels, but two steps missing between
+    # the curb and the wall at the rise that fits them; and a ground with one curb.
+    risers = CONFIG.planes.risers
+    level_h = np.array([0.0, 0.12, 0.50])
+    assert _flight_levels(level_h, _flight_heights(list(level_h), 3000, 0.01, seed=5),
+                          risers) is None
+    level_h = np.array([0.0, 0.15])
+    assert _flight_levels(level_h, _flight_heights(list(level_h), 3000, 0.01, seed=6),
+                          risers) is None
+
+
+def test_a_flights_risers_are_rendered_parallel_and_evenly_spaced() -> None:
+    # Four 17 cm steps from 3 m (the plateau search off): the faces fitted one by one are
+    # off by centimetres each; as one flight they give most riser pixels back.
+    edges = [3.0 + 0.3 * i for i in range(4)]
+    points, labels, up, K = stepped_cloud(edges, [0.17 * (i + 1) for i in range(4)],
+                                          noise_at_1m=0.004, seed=3)
+    results = {}
+    for flight in (False, True):
+        model = detect_planes(points, _plateau(False, flight), up, K=K)
+        mis, _n = misclassification(model.labels, labels, points)
+        riser = float(np.mean(model.labels[labels == LABEL_VERTICAL] == LABEL_VERTICAL))
+        results[flight] = (mis, riser)
+    assert results[False][0] > 0.10 and results[False][1] < 0.6  # measured 0.112, 0.52
+    assert results[True][0] < 0.05 and results[True][1] > 0.75  # 0.037, 0.81
 
 
 def test_risers_are_found_inside_treads_fitted_tilted() -> None:

@@ -168,6 +168,20 @@ class RiserConfig:
                             max=100)
     margin_px: float = param(16.0, help="rows (at 320 px width) beyond that gap that the "
                              "rendering may relabel", unit="px", min=0.0, max=100.0)
+    flight_enabled: bool = param(
+        True, help="three or more levels whose heights are a regular flight's (h0 + k rise) "
+        "are taken as its treads: levels of one step are merged, and each takes its step's "
+        "height")
+    flight_min_steps: int = param(3, help="levels (steps) that make a flight, at least", min=3,
+                                  max=100)
+    flight_rise_m: tuple[float, float] = param(
+        (0.09, 0.22), help="rises a flight may have (building codes: 10-20 cm; a curb's 4 cm "
+        "is no flight's)", unit="m", min=0.01, max=1.0)
+    flight_tolerance_m: float = param(0.03, help="a level this near its step's height fits the "
+                                      "flight", unit="m", min=0.001, max=0.2)
+    flight_face_tolerance_m: float = param(
+        0.25, help="a riser fitted further than this from where the flight's evenly spaced, "
+        "parallel faces put it keeps its own fit", unit="m", min=0.0, max=5.0)
     plateau_enabled: bool = param(
         True, help="inside a level fitted tilted (a tread and its riser smeared into one plane), "
         "label as riser the rows whose inverse depth keeps the slope down the column of a face "
@@ -197,6 +211,13 @@ class RiserConfig:
         0.05, help="pixels less than this below the camera are not searched (a step's treads "
         "and risers lie below the eye; a sign or an awning above it is no flight)", unit="m",
         min=0.0, max=2.0)
+
+    def __post_init__(self) -> None:
+        if not self.flight_rise_m[0] < self.flight_rise_m[1]:
+            raise ValueError(
+                "flight_rise_m: expected [smallest, largest] with smallest < largest, got "
+                f"{list(self.flight_rise_m)!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,17 @@ and only in those columns; an upright plane that the voting did find is left as 
 
 The ray of a pixel is the direction of its own point (depth errors lie along the ray), so the
 label no longer depends on where along the ray stereo put the point.
+
+Three or more levels at a regular flight's heights are taken as its treads (a flight's rises
+are equal): the levels of one step are merged, each takes its step's height, and the faces
+between adjacent steps are fitted as one model, parallel and evenly spaced, which also renders
+the two faces across a step that no level took. One face fitted on its own is off by several
+centimetres three metres away, a row or two of every riser; the flight pools them all.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -57,7 +64,6 @@ def render_risers(
     levels = np.flatnonzero(sizes >= cfg.min_level_points)
     if len(levels) < 2:
         return labels
-    top, bottom = _kernels.column_extents(group_img, len(level_planes), cfg.min_run_px)
     rot = rotation.astype(np.float32)
     # A level's height is the median of its points' (a centroid or a least-squares fit is
     # pulled toward the other level by the smeared riser points the level took).
@@ -67,14 +73,37 @@ def render_risers(
     starts = np.searchsorted(group_of[by_group], np.arange(len(level_planes) + 1))
     level_h = np.array([float(np.nanmedian(heights[by_group[starts[g]:starts[g + 1]]]))
                         + camera_height_m for g in levels])
+    step_of: dict[int, int] = {}  # each level of a regular flight: its step
+    if cfg.flight_enabled:
+        in_levels = np.isin(group_of, levels)
+        merged = _flight_levels(level_h, heights[in_levels] + camera_height_m, cfg)
+        if merged is not None:
+            # Each level of the flight joins the first level of its step; all take its height.
+            step, step_h = merged
+            table = np.arange(len(level_planes) + 1, dtype=np.int32)
+            table[-1] = -1
+            keep = np.ones(len(levels), dtype=bool)
+            for k in np.unique(step[step >= 0]):
+                members = np.flatnonzero(step == k)
+                table[levels[members]] = levels[members[0]]
+                level_h[members] = step_h[k]
+                keep[members[1:]] = False
+                step_of[int(levels[members[0]])] = int(k)
+            group_img = table[group_img]
+            levels, level_h = levels[keep], level_h[keep]
+    top, bottom = _kernels.column_extents(group_img, len(level_planes), cfg.min_run_px)
     max_gap = cfg.max_gap_px * scale
     margin = round(cfg.margin_px * scale)
     min_cols = round(cfg.min_columns * scale)
-    out = labels.copy()
+    steps = set(step_of.values())
+    faces: list[_Face] = []
     for ia, a in enumerate(levels):
         for ib, b in enumerate(levels):
             h_a, h_b = float(level_h[ia]), float(level_h[ib])
-            if not (cfg.min_rise_m <= h_b - h_a <= cfg.max_rise_m):
+            k_a, k_b = step_of.get(int(a), -9), step_of.get(int(b), -9)
+            # A flight's step that no level took: its two faces meet across it.
+            across = k_a >= 0 and k_b == k_a + 2 and (k_a + 1) not in steps
+            if not (cfg.min_rise_m <= h_b - h_a <= cfg.max_rise_m or across):
                 continue
             # Columns where B's lowest pixel is just above A's highest.
             gap = top[a] - bottom[b]
@@ -97,9 +126,8 @@ def render_risers(
             r_lo = max(int(lo_row.min()) - margin, 0)
             r_hi = min(int(hi_row.max()) + margin, height - 1) + 1
             rows = np.arange(r_lo, r_hi)[:, None]
-            sub = (slice(r_lo, r_hi), cols)
-            window = points[sub]
-            dx, dy, dz = window @ rot[0], window @ rot[1], window @ rot[2]
+            window = points[r_lo:r_hi, cols]
+            dx, dz = window @ rot[0], window @ rot[2]
             band = (rows >= lo_row[None, :]) & (rows <= hi_row[None, :])
             known = band & np.isfinite(dz)
             if int(known.any(axis=0).sum()) < min_cols:
@@ -107,22 +135,150 @@ def render_risers(
             fit = _robust_line(dx[known], dz[known])
             if fit is None:
                 continue
-            offset, slope = fit
-            # Render: each ray against the face z = offset + slope x, in a band around the gap.
-            win = (rows >= (lo_row - margin)[None, :]) & (rows <= (hi_row + margin)[None, :])
+            faces.append(_Face(int(a), int(b), h_a, h_b, k_a if k_a >= 0 else None,
+                               k_b - k_a if k_a >= 0 and k_b >= 0 else 0, across, cols, lo_row,
+                               hi_row, r_lo, r_hi, fit, dx[known], dz[known]))
+    model = _flight_faces(faces) if step_of else None
+    out = labels.copy()
+    for f in faces:
+        if f.across and model is None:
+            continue
+        rows = np.arange(f.r_lo, f.r_hi)[:, None]
+        sub = (slice(f.r_lo, f.r_hi), f.cols)
+        window = points[sub]
+        dx, dy, dz = window @ rot[0], window @ rot[1], window @ rot[2]
+        # The faces to render: the flight's where it has them, else the pair's own fit.
+        if model is not None and f.k_a is not None and f.n_steps in (1, 2):
+            z0, run, slope = model
+            h_step = (f.h_b - f.h_a) / f.n_steps
+            shapes = [(z0 + run * (f.k_a + j + 1), slope, f.h_a + j * h_step,
+                       f.h_a + (j + 1) * h_step) for j in range(f.n_steps)]
+            # A face far from where the flight puts it is no face of the flight: its own fit.
+            x_mid = float(np.median(f.dx))
+            if f.n_steps == 1 and abs(f.fit[0] + f.fit[1] * x_mid - shapes[0][0] - slope * x_mid
+                                      ) > cfg.flight_face_tolerance_m:
+                shapes = [(f.fit[0], f.fit[1], f.h_a, f.h_b)]
+        else:
+            shapes = [(f.fit[0], f.fit[1], f.h_a, f.h_b)]
+        # Render: each ray against the face z = offset + slope x, in a band around the gap.
+        win = ((rows >= (f.lo_row - margin)[None, :]) & (rows <= (f.hi_row + margin)[None, :]))
+        g_c = group_img[sub]
+        free = win & ((g_c == f.a) | (g_c == f.b) | (seg_img[sub] < 0))
+        riser = np.zeros(free.shape, dtype=bool)
+        ok = np.zeros(free.shape, dtype=bool)
+        for offset, slope, h_lo, h_hi in shapes:
             with np.errstate(invalid="ignore", divide="ignore"):
                 t = offset / (dz - slope * dx)
                 y_hit = camera_height_m + t * dy  # the ray leaves the camera at cam_h
-            g_c = group_img[sub]
-            free = (g_c == a) | (g_c == b) | (seg_img[sub] < 0)
-            ok = win & free & np.isfinite(y_hit) & (t > 0)
-            riser = ok & (y_hit > h_a) & (y_hit < h_b)
-            tread = ok & ~riser
-            block = out[sub]
-            block[riser] = LABEL_VERTICAL
-            block[tread & (block != 0)] = LABEL_HORIZONTAL
-            out[sub] = block
+            hit = free & np.isfinite(y_hit) & (t > 0)
+            ok |= hit
+            riser |= hit & (y_hit > h_lo) & (y_hit < h_hi)
+        tread = ok & ~riser
+        block = out[sub]
+        block[riser] = LABEL_VERTICAL
+        block[tread & (block != 0)] = LABEL_HORIZONTAL
+        out[sub] = block
     return out
+
+
+@dataclass(frozen=True)
+class _Face:
+    """Where two levels meet in the image: the riser between them, fitted from the pixels of
+    the gap (``fit``: z = offset + slope x in the body frame), and where to render it."""
+
+    a: int
+    b: int
+    h_a: float
+    h_b: float
+    k_a: int | None  # A's step in a regular flight
+    n_steps: int  # steps from A to B in the flight (0: not both of it)
+    across: bool  # B two steps above A, the step between of no level (rendered by the model)
+    cols: NDArray[np.int64]
+    lo_row: NDArray[np.int64]
+    hi_row: NDArray[np.int64]
+    r_lo: int
+    r_hi: int
+    fit: tuple[float, float]
+    dx: NDArray[np.float32]
+    dz: NDArray[np.float32]
+
+
+def _flight_faces(faces: list[_Face]) -> tuple[float, float, float] | None:
+    """The risers of a regular flight as one model, ``z = z0 + run * k + slope * x`` for the
+    face under step k: parallel and evenly spaced, fitted to the gap pixels of every pair of
+    adjacent steps (refitted without those beyond 2.5 MADs, at least 1 cm). None with fewer
+    than two such faces or a run that does not climb away from the walker."""
+    single = [f for f in faces if f.n_steps == 1 and f.k_a is not None]
+    if len({f.k_a for f in single}) < 2:
+        return None
+    k = np.concatenate([np.full(len(f.dx), (f.k_a or 0) + 1.0) for f in single])
+    x = np.concatenate([f.dx for f in single]).astype(np.float64)
+    z = np.concatenate([f.dz for f in single]).astype(np.float64)
+    design = np.stack([np.ones_like(x), k, x], axis=1)
+    coef = np.linalg.lstsq(design, z, rcond=None)[0]
+    res = z - design @ coef
+    mad = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+    keep = np.abs(res) <= max(2.5 * mad, 0.01)
+    if keep.sum() >= 3 and not keep.all():
+        coef = np.linalg.lstsq(design[keep], z[keep], rcond=None)[0]
+    z0, run, slope = (float(c) for c in coef)
+    if run <= 0.05:
+        return None
+    return z0, run, slope
+
+
+def _flight_levels(
+    level_h: NDArray[np.float64], heights: NDArray[np.float32], cfg: RiserConfig,
+) -> tuple[NDArray[np.int64], NDArray[np.float64]] | None:
+    """The levels as the treads of one regular flight, or None where they are not one.
+
+    A flight's rises are equal (building codes allow a few millimetres between them), so its
+    treads' heights are ``h0 + k * rise``. Three metres away a tread takes points of the risers
+    above and below it and can come out as two levels 5-9 cm apart (which would meet as a false
+    riser across the tread), two far treads can come out as one, and every level's height is
+    off by a few centimetres, which moves every rendered riser row. The levels' points tell the
+    rise better than their medians: it is the period in which the heights of all of them
+    (ground included) cohere best, and h0 its phase. The levels within 0.4 of a rise of a
+    step are that step's; they are a flight when ``flight_min_steps`` steps, with never two
+    missing in a row, have a level within ``flight_tolerance_m`` of their height.
+
+    Returns each level's step (-1: not of the flight) and each step's height, indexed by step.
+    """
+    if len(level_h) < cfg.flight_min_steps:
+        return None
+    rises = np.arange(cfg.flight_rise_m[0], cfg.flight_rise_m[1] + 1e-9, 0.002)
+    h = heights[np.isfinite(heights)].astype(np.float64)
+    if len(h) == 0:
+        return None
+    # (over a 2 mm histogram of the heights: tens of thousands of points, a few hundred bins)
+    lo = float(h.min())
+    counts = np.bincount(((h - lo) / 0.002).astype(np.int64))
+    centres = lo + 0.002 * (np.arange(len(counts)) + 0.5)
+    phasor = np.exp(2j * np.pi * centres[None, :] / rises[:, None]) @ counts / len(h)
+    best = int(np.argmax(np.abs(phasor)))
+    rise = float(rises[best])
+    h0 = float(np.angle(phasor[best])) / (2 * np.pi) * rise
+    k = np.round((level_h - h0) / rise).astype(np.int64)
+    d = np.abs(level_h - h0 - k * rise)
+    fitted = d <= cfg.flight_tolerance_m
+    # The longest run of fitted steps with no two missing in a row.
+    ks = np.unique(k[fitted])
+    runs = np.split(ks, np.flatnonzero(np.diff(ks) > 2) + 1)
+    run = max(runs, key=len)
+    if len(run) < cfg.flight_min_steps:
+        return None
+    k_lo, k_hi = int(run[0]), int(run[-1])
+    near = d <= 0.4 * rise
+    # The flight goes on through levels near a step beyond the fitted ones (one step may be
+    # missing: its faces are rendered across it).
+    near_k = set(k[near].tolist())
+    while (k_hi + 1) in near_k or (k_hi + 2) in near_k:
+        k_hi += 1 if (k_hi + 1) in near_k else 2
+    while (k_lo - 1) in near_k or (k_lo - 2) in near_k:
+        k_lo -= 1 if (k_lo - 1) in near_k else 2
+    step = np.where(near & (k >= k_lo) & (k <= k_hi), k - k_lo, -1).astype(np.int64)
+    step_h = (h0 + rise * np.arange(k_lo, k_hi + 1)).astype(np.float64)
+    return step, step_h
 
 
 def _robust_line(x: NDArray[np.floating], z: NDArray[np.floating]) -> tuple[float, float] | None:
