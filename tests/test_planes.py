@@ -586,9 +586,10 @@ def test_cell_candidates_list_own_planes_then_neighbours_without_repeats() -> No
                 assert cand[r * cols + c].tolist() == expected
 
 
-def _plateau(enabled: bool, flight: bool = False) -> PlanesConfig:
+def _plateau(enabled: bool, flight: bool = False, cast_steps: int = -1) -> PlanesConfig:
     return dataclasses.replace(CONFIG.planes, risers=dataclasses.replace(
-        CONFIG.planes.risers, plateau_enabled=enabled, flight_enabled=flight))
+        CONFIG.planes.risers, plateau_enabled=enabled, flight_enabled=flight,
+        flight_extend_steps=cast_steps))
 
 
 def _flight_heights(treads_m: list[float], per_tread: int, sigma_m: float,
@@ -623,20 +624,43 @@ def test_levels_at_no_regular_rise_are_no_flight() -> None:
                           risers) is None
 
 
-def test_a_flights_risers_are_rendered_parallel_and_evenly_spaced() -> None:
-    # Four 17 cm steps from 3 m (the plateau search off): the faces fitted one by one are
-    # off by centimetres each; as one flight they give most riser pixels back.
-    edges = [3.0 + 0.3 * i for i in range(4)]
-    points, labels, up, K = stepped_cloud(edges, [0.17 * (i + 1) for i in range(4)],
-                                          noise_at_1m=0.004, seed=3)
-    results = {}
-    for flight in (False, True):
-        model = detect_planes(points, _plateau(False, flight), up, K=K)
+def _flight_scores(edges: list[float], rise_m: float, configs: dict[str, PlanesConfig],
+                   seed: int) -> dict[str, tuple[float, float, NDArray[np.uint8]]]:
+    points, labels, up, K = stepped_cloud(edges, [rise_m * (i + 1) for i in range(len(edges))],
+                                          noise_at_1m=0.004, seed=seed)
+    scores = {}
+    for name, cfg in configs.items():
+        model = detect_planes(points, cfg, up, K=K)
         mis, _n = misclassification(model.labels, labels, points)
         riser = float(np.mean(model.labels[labels == LABEL_VERTICAL] == LABEL_VERTICAL))
-        results[flight] = (mis, riser)
-    assert results[False][0] > 0.10 and results[False][1] < 0.6  # measured 0.112, 0.52
-    assert results[True][0] < 0.05 and results[True][1] > 0.75  # 0.037, 0.81
+        scores[name] = (mis, riser, model.labels)
+    return scores
+
+
+def test_a_flights_risers_are_rendered_parallel_and_evenly_spaced() -> None:
+    # Four 17 cm steps from 3 m (the plateau search and the casting off): the faces fitted one
+    # by one are off by centimetres each; as one flight they give most riser pixels back.
+    scores = _flight_scores([3.0 + 0.3 * i for i in range(4)], 0.17, {
+        "levels": _plateau(False), "flight": _plateau(False, flight=True)}, seed=3)
+    assert scores["levels"][0] > 0.10 and scores["levels"][1] < 0.6  # measured 0.112, 0.52
+    assert scores["flight"][0] < 0.05 and scores["flight"][1] > 0.75  # 0.037, 0.81
+
+
+def test_a_flight_cast_whole_labels_its_far_steps_and_stops_at_its_landing() -> None:
+    # Eight 16 cm steps from 2.5 m: the far ones come out as no level of their own, but their
+    # points lie on the flight cast on beyond its highest level. Four 17 cm steps from 3 m
+    # end in a landing: casting them on would cut it with risers, and the points say so.
+    far = _flight_scores([2.5 + 0.3 * i for i in range(8)], 0.16, {
+        "faces": _plateau(False, flight=True), "levels": _plateau(False, True, cast_steps=0),
+        "on": _plateau(False, True, cast_steps=4)}, seed=3)
+    assert far["faces"][0] > 0.1  # measured 0.115
+    assert far["levels"][0] < 0.085  # 0.074: the steps that have a level
+    assert far["on"][0] < 0.06 and far["on"][1] > 0.95  # 0.053, 0.98
+    landing = _flight_scores([3.0 + 0.3 * i for i in range(4)], 0.17, {
+        "levels": _plateau(False, True, cast_steps=0),
+        "on": _plateau(False, True, cast_steps=4)}, seed=3)
+    assert landing["levels"][0] < 0.01  # 0.001
+    assert np.array_equal(landing["levels"][2], landing["on"][2])
 
 
 def test_risers_are_found_inside_treads_fitted_tilted() -> None:

@@ -179,9 +179,22 @@ class RiserConfig:
         "is no flight's)", unit="m", min=0.01, max=1.0)
     flight_tolerance_m: float = param(0.03, help="a level this near its step's height fits the "
                                       "flight", unit="m", min=0.001, max=0.2)
+    flight_min_faces: int = param(
+        3, help="risers between adjacent steps that must agree before a flight is modelled as "
+        "one (two always fit one)", min=2, max=100)
     flight_face_tolerance_m: float = param(
-        0.25, help="a riser fitted further than this from where the flight's evenly spaced, "
-        "parallel faces put it keeps its own fit", unit="m", min=0.0, max=5.0)
+        0.12, help="every riser fitted on its own must lie this near where the flight's evenly "
+        "spaced, parallel faces put it", unit="m", min=0.0, max=5.0)
+    flight_extend_steps: int = param(
+        4, help="every ray within a flight's width is cast against it, on to this many steps "
+        "beyond its highest level, and takes the class of the surface it meets where its point "
+        "lies there (-1: no casting)", min=-1, max=50)
+    flight_depth_tolerance_at_1m_m: float = param(
+        0.03, help="a point this near where its ray meets the flight (along the ray, times its "
+        "squared depth in metres) lies on it", unit="m", min=0.0, max=2.0)
+    flight_depth_tolerance_m: float = param(
+        0.15, help="the largest such distance, however deep the point", unit="m", min=0.0,
+        max=2.0)
     plateau_enabled: bool = param(
         True, help="inside a level fitted tilted (a tread and its riser smeared into one plane), "
         "label as riser the rows whose inverse depth keeps the slope down the column of a face "

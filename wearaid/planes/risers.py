@@ -74,12 +74,14 @@ def render_risers(
     level_h = np.array([float(np.nanmedian(heights[by_group[starts[g]:starts[g + 1]]]))
                         + camera_height_m for g in levels])
     step_of: dict[int, int] = {}  # each level of a regular flight: its step
+    flight_h = np.zeros(0)  # and each step's height
     if cfg.flight_enabled:
         in_levels = np.isin(group_of, levels)
         merged = _flight_levels(level_h, heights[in_levels] + camera_height_m, cfg)
         if merged is not None:
             # Each level of the flight joins the first level of its step; all take its height.
             step, step_h = merged
+            flight_h = step_h
             table = np.arange(len(level_planes) + 1, dtype=np.int32)
             table[-1] = -1
             keep = np.ones(len(levels), dtype=bool)
@@ -138,7 +140,7 @@ def render_risers(
             faces.append(_Face(int(a), int(b), h_a, h_b, k_a if k_a >= 0 else None,
                                k_b - k_a if k_a >= 0 and k_b >= 0 else 0, across, cols, lo_row,
                                hi_row, r_lo, r_hi, fit, dx[known], dz[known]))
-    model = _flight_faces(faces) if step_of else None
+    model = _flight_faces(faces, cfg) if step_of else None
     out = labels.copy()
     for f in faces:
         if f.across and model is None:
@@ -153,11 +155,6 @@ def render_risers(
             h_step = (f.h_b - f.h_a) / f.n_steps
             shapes = [(z0 + run * (f.k_a + j + 1), slope, f.h_a + j * h_step,
                        f.h_a + (j + 1) * h_step) for j in range(f.n_steps)]
-            # A face far from where the flight puts it is no face of the flight: its own fit.
-            x_mid = float(np.median(f.dx))
-            if f.n_steps == 1 and abs(f.fit[0] + f.fit[1] * x_mid - shapes[0][0] - slope * x_mid
-                                      ) > cfg.flight_face_tolerance_m:
-                shapes = [(f.fit[0], f.fit[1], f.h_a, f.h_b)]
         else:
             shapes = [(f.fit[0], f.fit[1], f.h_a, f.h_b)]
         # Render: each ray against the face z = offset + slope x, in a band around the gap.
@@ -178,7 +175,97 @@ def render_risers(
         block[riser] = LABEL_VERTICAL
         block[tread & (block != 0)] = LABEL_HORIZONTAL
         out[sub] = block
+    if model is not None and cfg.flight_extend_steps >= 0:
+        faces_x = np.concatenate([f.dx for f in faces if f.k_a is not None])
+        x_lo, x_hi = (float(v) for v in np.percentile(faces_x, [2.0, 98.0]))
+        out = _render_flight(points, out, seg_img, planes, rot, camera_height_m, model,
+                             flight_h, (x_lo, x_hi), cfg)
     return out
+
+
+def _render_flight(
+    points: NDArray[np.float32], labels: NDArray[np.uint8], seg_img: NDArray[np.int32],
+    planes: list[Plane], rot: NDArray[np.float32], camera_height_m: float,
+    model: tuple[float, float, float], step_h: NDArray[np.float64],
+    x_range: tuple[float, float], cfg: RiserConfig,
+) -> NDArray[np.uint8]:
+    """Every ray within the flight's width cast against the whole flight, treads and risers,
+    its top tread a landing; where the point lies where the ray meets the flight (within
+    ``flight_depth_tolerance_at_1m_m`` times its squared depth in metres, at most
+    ``flight_depth_tolerance_m``: stereo's error grows with the squared depth), its label is
+    the surface it meets there. Far up a flight a tread and its riser take a few rows each and
+    stereo smears them into one slope: their points still lie on the flight, and the flight
+    says which rows are which. The flight goes on a step beyond its highest level (up to
+    ``flight_extend_steps``) while more points lie on it so than on the landing. A pixel of an
+    upright plane that the voting found (a riser, a nosing's face) keeps it unless its point
+    lies nearer the flight than that plane."""
+    flat = points.reshape(-1, 3)
+    with np.errstate(invalid="ignore"):
+        x = flat @ rot[0]
+        cand = np.flatnonzero(np.isfinite(x) & (x >= x_range[0]) & (x <= x_range[1]))
+    p = flat[cand].astype(np.float64)
+    # A pixel of an upright plane found by the voting keeps it unless the flight is nearer.
+    seg = seg_img.reshape(-1)[cand]
+    upright = (labels.reshape(-1)[cand] == LABEL_VERTICAL) & (seg >= 0)
+    kept = np.full(len(cand), np.inf)
+    if upright.any():
+        normals = np.array([pl.normal for pl in planes])[seg[upright]]
+        offsets = np.array([pl.offset for pl in planes])[seg[upright]]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = -offsets / np.einsum("ij,ij->i", normals, p[upright])
+        kept[upright] = np.abs(t - 1.0) * p[upright, 2]
+    rise = float(np.mean(np.diff(step_h)))
+    on, cls, res = _cast_flight(p, rot, camera_height_m, model, step_h, cfg)
+    for extra in range(1, cfg.flight_extend_steps + 1):
+        heights = np.append(step_h, step_h[-1] + rise * np.arange(1, extra + 1))
+        on_x, cls_x, res_x = _cast_flight(p, rot, camera_height_m, model, heights, cfg)
+        if on_x.sum() <= on.sum():
+            break
+        on, cls, res = on_x, cls_x, res_x
+    on &= res < kept
+    out = labels.copy()
+    out.reshape(-1)[cand[on]] = cls[on]
+    return out
+
+
+def _cast_flight(
+    p: NDArray[np.float64], rot: NDArray[np.float32], camera_height_m: float,
+    model: tuple[float, float, float], heights: NDArray[np.float64], cfg: RiserConfig,
+) -> tuple[NDArray[np.bool_], NDArray[np.uint8], NDArray[np.float64]]:
+    """The rays of points ``p`` (camera frame) cast against the flight of treads at
+    ``heights`` (the last a landing): which points lie where their ray meets it, the class of
+    the surface met and how far the point is from it along the ray (inf: the ray misses)."""
+    z0, run, slope = model
+    n_steps = len(heights)
+    faces = z0 + run * np.arange(n_steps)  # face k under tread k (k >= 1)
+    dx, dy, dz = p @ rot[0], p @ rot[1], p @ rot[2]
+    u_dir = dz - slope * dx  # the ray's distance along the flight, per unit of t
+    best_t = np.full(len(p), np.inf)
+    best_cls = np.zeros(len(p), dtype=np.uint8)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for k in range(n_steps):
+            # Tread k, from face k (the walker's side of tread 0: unbounded) to face k + 1
+            # (the landing: unbounded).
+            t = (heights[k] - camera_height_m) / dy
+            u = t * u_dir
+            hit = (t > 0) & ((u >= faces[k]) if k else (u >= 0))
+            if k + 1 < n_steps:
+                hit &= u <= faces[k + 1]
+            closer = hit & (t < best_t)
+            best_t[closer], best_cls[closer] = t[closer], LABEL_HORIZONTAL
+            if k == 0:
+                continue
+            # Riser k, from tread k - 1's height to tread k's.
+            t = faces[k] / u_dir
+            y = camera_height_m + t * dy
+            hit = (t > 0) & (y >= heights[k - 1]) & (y <= heights[k])
+            closer = hit & (t < best_t)
+            best_t[closer], best_cls[closer] = t[closer], LABEL_VERTICAL
+    depth = p[:, 2]
+    tol = np.minimum(cfg.flight_depth_tolerance_m, cfg.flight_depth_tolerance_at_1m_m * depth**2)
+    res = np.abs(best_t - 1.0) * depth
+    on = np.isfinite(best_t) & (res <= tol)
+    return on, best_cls, res
 
 
 @dataclass(frozen=True)
@@ -203,27 +290,29 @@ class _Face:
     dz: NDArray[np.float32]
 
 
-def _flight_faces(faces: list[_Face]) -> tuple[float, float, float] | None:
+def _flight_faces(faces: list[_Face], cfg: RiserConfig) -> tuple[float, float, float] | None:
     """The risers of a regular flight as one model, ``z = z0 + run * k + slope * x`` for the
     face under step k: parallel and evenly spaced, fitted to the gap pixels of every pair of
-    adjacent steps (refitted without those beyond 2.5 MADs, at least 1 cm). None with fewer
-    than two such faces or a run that does not climb away from the walker."""
+    adjacent steps (refitted without those beyond 2.5 MADs, at least 1 cm).
+
+    None with fewer than ``flight_min_faces`` such faces (two always fit), a run that does not
+    climb away from the walker, or a face whose own fit lies further than
+    ``flight_face_tolerance_m`` from the model's (no regular flight: its levels only happened
+    to lie at regular heights)."""
     single = [f for f in faces if f.n_steps == 1 and f.k_a is not None]
-    if len({f.k_a for f in single}) < 2:
+    if len({f.k_a for f in single}) < cfg.flight_min_faces:
         return None
     k = np.concatenate([np.full(len(f.dx), (f.k_a or 0) + 1.0) for f in single])
     x = np.concatenate([f.dx for f in single]).astype(np.float64)
     z = np.concatenate([f.dz for f in single]).astype(np.float64)
-    design = np.stack([np.ones_like(x), k, x], axis=1)
-    coef = np.linalg.lstsq(design, z, rcond=None)[0]
-    res = z - design @ coef
-    mad = 1.4826 * float(np.median(np.abs(res - np.median(res))))
-    keep = np.abs(res) <= max(2.5 * mad, 0.01)
-    if keep.sum() >= 3 and not keep.all():
-        coef = np.linalg.lstsq(design[keep], z[keep], rcond=None)[0]
-    z0, run, slope = (float(c) for c in coef)
+    z0, run, slope = (float(c) for c in _robust_lstsq(np.stack([np.ones_like(x), k, x], axis=1), z))
     if run <= 0.05:
         return None
+    for f in single:
+        x_mid = float(np.median(f.dx))
+        own = f.fit[0] + f.fit[1] * x_mid
+        if abs(own - (z0 + run * ((f.k_a or 0) + 1) + slope * x_mid)) > cfg.flight_face_tolerance_m:
+            return None
     return z0, run, slope
 
 
@@ -281,27 +370,29 @@ def _flight_levels(
     return step, step_h
 
 
+def _robust_lstsq(design: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Least squares of ``design @ coef = z``, refitted without the rows beyond 2.5 MADs of the
+    first fit (at least 1 cm) where at least three rows and some spread in the last column
+    remain."""
+    coef = np.linalg.lstsq(design, z, rcond=None)[0]
+    res = z - design @ coef
+    mad = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+    keep = np.abs(res) <= max(2.5 * mad, 0.01)
+    if keep.sum() >= 3 and not keep.all() and np.ptp(design[keep, -1]) >= 1e-3:
+        coef = np.linalg.lstsq(design[keep], z[keep], rcond=None)[0]
+    return np.asarray(coef, dtype=np.float64)
+
+
 def _robust_line(x: NDArray[np.floating], z: NDArray[np.floating]) -> tuple[float, float] | None:
-    """``z = a + b x`` by least squares, refitted without the points beyond 2.5 MADs of the
-    first fit (at least 1 cm); None for fewer than three points or no spread in x."""
+    """``z = a + b x`` by :func:`_robust_lstsq`; None for fewer than three points or no spread
+    in x."""
     ok = np.isfinite(x) & np.isfinite(z)
     xs = np.asarray(x[ok], dtype=np.float64)
     zs = np.asarray(z[ok], dtype=np.float64)
     if len(xs) < 3 or np.ptp(xs) < 1e-3:
         return None
-    a, b = _line(xs, zs)
-    res = zs - (a + b * xs)
-    mad = 1.4826 * float(np.median(np.abs(res - np.median(res))))
-    keep = np.abs(res) <= max(2.5 * mad, 0.01)
-    if keep.sum() >= 3 and not keep.all() and np.ptp(xs[keep]) >= 1e-3:
-        a, b = _line(xs[keep], zs[keep])
-    return a, b
-
-
-def _line(x: NDArray[np.float64], z: NDArray[np.float64]) -> tuple[float, float]:
-    design = np.stack([np.ones_like(x), x], axis=1)
-    coef = np.linalg.lstsq(design, z, rcond=None)[0]
-    return float(coef[0]), float(coef[1])
+    a, b = _robust_lstsq(np.stack([np.ones_like(xs), xs], axis=1), zs)
+    return float(a), float(b)
 
 
 def plateau_risers(
