@@ -143,6 +143,31 @@ def test_the_ground_is_the_level_around_the_feet_not_the_first_step() -> None:
     assert flight.z_m == pytest.approx(0.15, abs=0.05)
 
 
+def test_a_far_flight_cast_upright_is_stairs_and_a_wall_is_a_wall() -> None:
+    from wearaid.hazards.rules import _obstacles
+    from wearaid.planes.detector import VERTICAL
+
+    rules = CONFIG.hazards.rules
+    rng = np.random.default_rng(7)
+    n = 20000
+    x = rng.uniform(-0.6, 0.6, n)
+    none = np.full(n, -1, dtype=np.int32)
+    upright = np.full(n, VERTICAL, dtype=np.uint8)
+    corridor = np.ones(n, dtype=bool)
+    # Stairs 3.5-5.5 m ahead climbing 30 deg to 1.3 m, too far for levels: the planes' model
+    # cast their risers, so most of their points are labelled upright (stairs_up_6, seed 0, at
+    # 3.3 s: a wall false alarm 3.5 m ahead before this rule).
+    z = rng.uniform(3.5, 5.5, n)
+    rise = 0.15 + (z - 3.5) * math.tan(math.radians(30.0)) + rng.normal(0.0, 0.03, n)
+    found = _obstacles(x, rise, z, none, upright, corridor, np.zeros(0, bool), [], rules)
+    assert [o.type for o in found] == [HazardType.STAIRS_UP]
+    # A wall 4 m ahead, 1.5 m tall: upright, one distance.
+    z = 4.0 + rng.normal(0.0, 0.03, n)
+    rise = rng.uniform(0.1, 1.5, n)
+    found = _obstacles(x, rise, z, none, upright, corridor, np.zeros(0, bool), [], rules)
+    assert [o.type for o in found] == [HazardType.WALL]
+
+
 def _raised_patch(half_width_m: float) -> list[Observation]:
     """Flat ground with a patch 0.2 m high, 2.0-2.4 m ahead, ``half_width_m`` each side."""
     points, _, up, K = stepped_cloud([], [], noise_at_1m=0.002, seed=5)

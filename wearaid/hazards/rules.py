@@ -508,10 +508,10 @@ def _obstacles(
         conf = float(np.clip(members.sum() / 400.0, 0.2, 1.0))
         kind = (HazardType.WALL if width >= cfg.wall_min_width_m and top >= cfg.wall_min_height_m
                 and vertical > 0.5 else HazardType.OBSTACLE)
-        if kind == HazardType.OBSTACLE and _rises_like_stairs(x[members], rise[members],
-                                                             z[members], cfg):
-            # Too far for the treads to be told apart: a surface climbing away across the
-            # corridor. Stairs (or a steep slope) ahead; the count comes when they resolve.
+        if _rises_like_stairs(x[members], rise[members], z[members], cfg):
+            # Too far for the treads to be told apart as levels: a surface climbing away
+            # across the corridor (upright where the planes' model cast a flight's risers, no
+            # wall for that). Stairs (or a steep slope) ahead; the count comes when they resolve.
             kind = HazardType.STAIRS_UP
         out.append(Observation(kind, float(x[members][i]), float(z[members][i]), top, width,
                                conf))

@@ -18,7 +18,10 @@ Three or more levels at a regular flight's heights are taken as its treads (a fl
 are equal): the levels of one step are merged, each takes its step's height, and the faces
 between adjacent steps are fitted as one model, parallel and evenly spaced, which also renders
 the two faces across a step that no level took. One face fitted on its own is off by several
-centimetres three metres away, a row or two of every riser; the flight pools them all.
+centimetres three metres away, a row or two of every riser; the flight pools them all. Then
+every ray within the flight's width is cast against the whole flight: far up it, where a tread
+and its riser are smeared into one slope and no level of their own, the points still lie on the
+flight, which says which rows are tread and which riser.
 """
 
 from __future__ import annotations
@@ -195,10 +198,10 @@ def _render_flight(
     ``flight_depth_tolerance_m``: stereo's error grows with the squared depth), its label is
     the surface it meets there. Far up a flight a tread and its riser take a few rows each and
     stereo smears them into one slope: their points still lie on the flight, and the flight
-    says which rows are which. The flight goes on a step beyond its highest level (up to
-    ``flight_extend_steps``) while more points lie on it so than on the landing. A pixel of an
-    upright plane that the voting found (a riser, a nosing's face) keeps it unless its point
-    lies nearer the flight than that plane."""
+    says which rows are which. The flight goes on a step at a time beyond its highest level (up
+    to ``flight_extend_steps``) while more points lie on it that way than with a landing. A
+    pixel of an upright plane that the voting found (a riser, a nosing's face) keeps it unless
+    its point lies nearer the flight than that plane."""
     flat = points.reshape(-1, 3)
     with np.errstate(invalid="ignore"):
         x = flat @ rot[0]
@@ -305,13 +308,15 @@ def _flight_faces(faces: list[_Face], cfg: RiserConfig) -> tuple[float, float, f
     k = np.concatenate([np.full(len(f.dx), (f.k_a or 0) + 1.0) for f in single])
     x = np.concatenate([f.dx for f in single]).astype(np.float64)
     z = np.concatenate([f.dz for f in single]).astype(np.float64)
-    z0, run, slope = (float(c) for c in _robust_lstsq(np.stack([np.ones_like(x), k, x], axis=1), z))
+    coef = _robust_lstsq(np.stack([np.ones_like(x), k, x], axis=1), z)
+    z0, run, slope = float(coef[0]), float(coef[1]), float(coef[2])
     if run <= 0.05:
         return None
     for f in single:
         x_mid = float(np.median(f.dx))
         own = f.fit[0] + f.fit[1] * x_mid
-        if abs(own - (z0 + run * ((f.k_a or 0) + 1) + slope * x_mid)) > cfg.flight_face_tolerance_m:
+        modelled = z0 + run * ((f.k_a or 0) + 1) + slope * x_mid
+        if abs(own - modelled) > cfg.flight_face_tolerance_m:
             return None
     return z0, run, slope
 
