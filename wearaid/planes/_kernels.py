@@ -657,3 +657,46 @@ def plateau_risers(
                         labels[rr, c] = vertical
                         changed += 1
     return changed
+
+
+@_jit
+def cast_flight(
+    dx: NDArray[np.float64], dy: NDArray[np.float64], dz: NDArray[np.float64],
+    depth: NDArray[np.float64], camera_height_m: float, z0: float, run: float, slope: float,
+    heights: NDArray[np.float64], tol_at_1m: float, tol_max: float, horizontal: int,
+    vertical: int,
+) -> tuple[NDArray[np.bool_], NDArray[np.uint8], NDArray[np.float64]]:
+    """Each point's ray (body frame, from the camera at ``camera_height_m``; the point at
+    t = 1) against a flight of treads at ``heights`` (the last a landing) and the risers under
+    them, face k at ``z = z0 + run k + slope x``: whether the point lies where its ray first
+    meets the flight (within ``tol_at_1m`` times its squared depth, at most ``tol_max``), the
+    class of the surface met and the point's distance from it along the ray (inf: a miss)."""
+    n = dx.shape[0]
+    n_steps = heights.shape[0]
+    on = np.zeros(n, dtype=np.bool_)
+    cls = np.zeros(n, dtype=np.uint8)
+    res = np.full(n, np.inf)
+    for i in range(n):
+        u_dir = dz[i] - slope * dx[i]  # distance along the flight per unit of t
+        best_t, best_c = math.inf, 0
+        for k in range(n_steps):
+            # Tread k, from face k (tread 0: from the walker) to face k + 1 (the landing: on).
+            if dy[i] != 0.0:
+                t = (heights[k] - camera_height_m) / dy[i]
+                u = t * u_dir
+                if t > 0.0 and t < best_t and u >= (z0 + run * k if k else 0.0) and (
+                    k + 1 == n_steps or u <= z0 + run * (k + 1)
+                ):
+                    best_t, best_c = t, horizontal
+            # Riser k, from tread k - 1's height to tread k's.
+            if k and u_dir != 0.0:
+                t = (z0 + run * k) / u_dir
+                y = camera_height_m + t * dy[i]
+                if t > 0.0 and t < best_t and heights[k - 1] <= y <= heights[k]:
+                    best_t, best_c = t, vertical
+        if best_t < math.inf:
+            r = abs(best_t - 1.0) * depth[i]
+            res[i] = r
+            cls[i] = best_c
+            on[i] = r <= min(tol_max, tol_at_1m * depth[i] * depth[i])
+    return on, cls, res

@@ -207,6 +207,8 @@ def _render_flight(
         x = flat @ rot[0]
         cand = np.flatnonzero(np.isfinite(x) & (x >= x_range[0]) & (x <= x_range[1]))
     p = flat[cand].astype(np.float64)
+    r = rot.astype(np.float64)
+    body = (p @ r[0], p @ r[1], p @ r[2], np.ascontiguousarray(p[:, 2]))
     # A pixel of an upright plane found by the voting keeps it unless the flight is nearer.
     seg = seg_img.reshape(-1)[cand]
     upright = (labels.reshape(-1)[cand] == LABEL_VERTICAL) & (seg >= 0)
@@ -218,10 +220,10 @@ def _render_flight(
             t = -offsets / np.einsum("ij,ij->i", normals, p[upright])
         kept[upright] = np.abs(t - 1.0) * p[upright, 2]
     rise = float(np.mean(np.diff(step_h)))
-    on, cls, res = _cast_flight(p, rot, camera_height_m, model, step_h, cfg)
+    on, cls, res = _cast_flight(body, camera_height_m, model, step_h, cfg)
     for extra in range(1, cfg.flight_extend_steps + 1):
         heights = np.append(step_h, step_h[-1] + rise * np.arange(1, extra + 1))
-        on_x, cls_x, res_x = _cast_flight(p, rot, camera_height_m, model, heights, cfg)
+        on_x, cls_x, res_x = _cast_flight(body, camera_height_m, model, heights, cfg)
         if on_x.sum() <= on.sum():
             break
         on, cls, res = on_x, cls_x, res_x
@@ -232,43 +234,20 @@ def _render_flight(
 
 
 def _cast_flight(
-    p: NDArray[np.float64], rot: NDArray[np.float32], camera_height_m: float,
+    body: tuple[NDArray[np.float64], ...], camera_height_m: float,
     model: tuple[float, float, float], heights: NDArray[np.float64], cfg: RiserConfig,
 ) -> tuple[NDArray[np.bool_], NDArray[np.uint8], NDArray[np.float64]]:
-    """The rays of points ``p`` (camera frame) cast against the flight of treads at
-    ``heights`` (the last a landing): which points lie where their ray meets it, the class of
-    the surface met and how far the point is from it along the ray (inf: the ray misses)."""
+    """The rays of points (``body``: their x, y, z in the body frame and their camera depth)
+    cast against the flight of treads at ``heights`` (the last a landing): which points lie
+    where their ray meets it, the class of the surface met and how far the point is from it
+    along the ray (inf: the ray misses)."""
     z0, run, slope = model
-    n_steps = len(heights)
-    faces = z0 + run * np.arange(n_steps)  # face k under tread k (k >= 1)
-    dx, dy, dz = p @ rot[0], p @ rot[1], p @ rot[2]
-    u_dir = dz - slope * dx  # the ray's distance along the flight, per unit of t
-    best_t = np.full(len(p), np.inf)
-    best_cls = np.zeros(len(p), dtype=np.uint8)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for k in range(n_steps):
-            # Tread k, from face k (the walker's side of tread 0: unbounded) to face k + 1
-            # (the landing: unbounded).
-            t = (heights[k] - camera_height_m) / dy
-            u = t * u_dir
-            hit = (t > 0) & ((u >= faces[k]) if k else (u >= 0))
-            if k + 1 < n_steps:
-                hit &= u <= faces[k + 1]
-            closer = hit & (t < best_t)
-            best_t[closer], best_cls[closer] = t[closer], LABEL_HORIZONTAL
-            if k == 0:
-                continue
-            # Riser k, from tread k - 1's height to tread k's.
-            t = faces[k] / u_dir
-            y = camera_height_m + t * dy
-            hit = (t > 0) & (y >= heights[k - 1]) & (y <= heights[k])
-            closer = hit & (t < best_t)
-            best_t[closer], best_cls[closer] = t[closer], LABEL_VERTICAL
-    depth = p[:, 2]
-    tol = np.minimum(cfg.flight_depth_tolerance_m, cfg.flight_depth_tolerance_at_1m_m * depth**2)
-    res = np.abs(best_t - 1.0) * depth
-    on = np.isfinite(best_t) & (res <= tol)
-    return on, best_cls, res
+    dx, dy, dz, depth = body
+    return _kernels.cast_flight(
+        dx, dy, dz, depth, camera_height_m, z0, run, slope,
+        np.ascontiguousarray(heights, dtype=np.float64), cfg.flight_depth_tolerance_at_1m_m,
+        cfg.flight_depth_tolerance_m, LABEL_HORIZONTAL, LABEL_VERTICAL,
+    )
 
 
 @dataclass(frozen=True)
