@@ -85,7 +85,7 @@ planes:
   risers: {enabled: true, min_rise_m: 0.04, max_rise_m: 0.30, min_level_points: 300, min_columns: 12,
     max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0,
     flight_enabled: true, flight_min_steps: 3, flight_rise_m: [0.09, 0.22], flight_tolerance_m: 0.03,
-    flight_min_faces: 3, flight_face_tolerance_m: 0.25, flight_extend_steps: 4,
+    flight_min_faces: 3, flight_face_tolerance_m: 0.08, flight_extend_steps: 4,
     flight_depth_tolerance_at_1m_m: 0.03, flight_depth_tolerance_m: 0.15,
     plateau_enabled: true, plateau_min_tilt_deg: 10.0, plateau_upright_max_deg: 60.0,
     plateau_half_window_px: 3, plateau_tolerance: 0.3, plateau_min_rows: 3, plateau_context_px: 4,

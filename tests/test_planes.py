@@ -646,6 +646,15 @@ def test_a_flights_risers_are_rendered_parallel_and_evenly_spaced() -> None:
     assert scores["flight"][0] < 0.05 and scores["flight"][1] > 0.75  # 0.037, 0.81
 
 
+def test_steps_at_equal_rises_but_uneven_treads_are_no_flight() -> None:
+    # Three 15 cm steps 0.6 and 1.0 m apart: their levels lie at a flight's heights, but the
+    # middle face is 14 cm off the model of all three (two always agree): left as they are.
+    scores = _flight_scores([2.0, 2.6, 3.6], 0.15, {
+        "levels": _plateau(True), "flight": _plateau(True, flight=True, cast_steps=4)}, seed=3)
+    assert scores["levels"][0] < 0.02  # measured 0.012
+    assert scores["flight"][0] <= scores["levels"][0] + 0.002  # 0.009 (0.101 without the check)
+
+
 def test_a_flight_cast_whole_labels_its_far_steps_and_stops_at_its_landing() -> None:
     # Eight 16 cm steps from 2.5 m: the far ones come out as no level of their own, but their
     # points lie on the flight cast on beyond its highest level. Four 17 cm steps from 3 m

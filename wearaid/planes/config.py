@@ -183,8 +183,9 @@ class RiserConfig:
         3, help="risers between adjacent steps that must agree before a flight is modelled as "
         "one (two always fit one)", min=2, max=100)
     flight_face_tolerance_m: float = param(
-        0.25, help="every riser fitted on its own must lie this near where the flight's evenly "
-        "spaced, parallel faces put it", unit="m", min=0.0, max=5.0)
+        0.08, help="every riser fitted on its own but one must lie this near where the "
+        "flight's evenly spaced, parallel faces put it (the model refitted without that one)",
+        unit="m", min=0.0, max=5.0)
     flight_extend_steps: int = param(
         4, help="every ray within a flight's width is cast against it, on to this many steps "
         "beyond its highest level, and takes the class of the surface it meets where its point "

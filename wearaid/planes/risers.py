@@ -277,27 +277,49 @@ def _flight_faces(faces: list[_Face], cfg: RiserConfig) -> tuple[float, float, f
     face under step k: parallel and evenly spaced, fitted to the gap pixels of every pair of
     adjacent steps (refitted without those beyond 2.5 MADs, at least 1 cm).
 
-    None with fewer than ``flight_min_faces`` such faces (two always fit), a run that does not
-    climb away from the walker, or a face whose own fit lies further than
-    ``flight_face_tolerance_m`` from the model's (no regular flight: its levels only happened
-    to lie at regular heights)."""
+    Every face's own fit must lie within ``flight_face_tolerance_m`` of the model's, but one:
+    one face was 16-22 cm off on half the simulated flights (one fitted between two true
+    faces), and then the model is fitted again without it. None where fewer than
+    ``flight_min_faces`` faces agree (two always do; three steps 0.6 and 1.0 m apart at equal
+    rises are no flight: their middle face is 14 cm off the model of all three) or the run
+    does not climb away from the walker."""
     single = [f for f in faces if f.n_steps == 1 and f.k_a is not None]
+    model = _faces_model(single)
+    if model is None:
+        return None
+    off = _faces_off(single, model)
+    worst = int(np.argmax(off)) if len(off) else 0
+    if len(off) and off[worst] > cfg.flight_face_tolerance_m:
+        single = single[:worst] + single[worst + 1:]
+        model = _faces_model(single)
+        if model is None or np.any(_faces_off(single, model) > cfg.flight_face_tolerance_m):
+            return None
     if len({f.k_a for f in single}) < cfg.flight_min_faces:
+        return None
+    return model
+
+
+def _faces_model(single: list[_Face]) -> tuple[float, float, float] | None:
+    """The least-squares flight of faces (at least two steps), or None if it does not climb."""
+    if len({f.k_a for f in single}) < 2:
         return None
     k = np.concatenate([np.full(len(f.dx), (f.k_a or 0) + 1.0) for f in single])
     x = np.concatenate([f.dx for f in single]).astype(np.float64)
     z = np.concatenate([f.dz for f in single]).astype(np.float64)
     coef = _robust_lstsq(np.stack([np.ones_like(x), k, x], axis=1), z)
     z0, run, slope = float(coef[0]), float(coef[1]), float(coef[2])
-    if run <= 0.05:
-        return None
+    return (z0, run, slope) if run > 0.05 else None
+
+
+def _faces_off(single: list[_Face], model: tuple[float, float, float]) -> NDArray[np.float64]:
+    """How far each face's own fit lies from where the model puts it, at its median x."""
+    z0, run, slope = model
+    off = []
     for f in single:
         x_mid = float(np.median(f.dx))
         own = f.fit[0] + f.fit[1] * x_mid
-        modelled = z0 + run * ((f.k_a or 0) + 1) + slope * x_mid
-        if abs(own - modelled) > cfg.flight_face_tolerance_m:
-            return None
-    return z0, run, slope
+        off.append(abs(own - (z0 + run * ((f.k_a or 0) + 1) + slope * x_mid)))
+    return np.array(off)
 
 
 def _flight_levels(
