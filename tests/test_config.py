@@ -67,6 +67,13 @@ def test_cross_field_check_names_key() -> None:
     assert "depth.num_disparities: expected a multiple of 16, got 40" in str(err.value)
 
 
+def test_a_flights_rise_range_must_ascend() -> None:
+    with pytest.raises(ConfigError) as err:
+        config_from_mapping({"planes": {"risers": {"flight_rise_m": [0.3, 0.1]}}})
+    assert ("planes.risers.flight_rise_m: expected [smallest, largest] with smallest < largest, "
+            "got [0.3, 0.1]") in str(err.value)
+
+
 def test_bool_is_not_a_number() -> None:
     with pytest.raises(ConfigError, match=r"depth.block_size: expected an integer"):
         config_from_mapping({"depth": {"block_size": True}})

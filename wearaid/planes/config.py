@@ -187,9 +187,10 @@ class RiserConfig:
         "flight's evenly spaced, parallel faces put it (the model refitted without that one)",
         unit="m", min=0.0, max=5.0)
     flight_extend_steps: int = param(
-        4, help="every ray within a flight's width is cast against it, on to this many steps "
-        "beyond its highest level, and takes the class of the surface it meets where its point "
-        "lies there (-1: no casting)", min=-1, max=50)
+        4, help="every ray within a flight's width is cast against it and takes the class of "
+        "the surface it meets where its point lies there; the flight goes on beyond its highest "
+        "level, a step at a time up to this many, while more points lie on it than on a landing "
+        "(-1: no casting)", min=-1, max=50)
     flight_depth_tolerance_at_1m_m: float = param(
         0.03, help="a point this near where its ray meets the flight (along the ray, times its "
         "squared depth in metres) lies on it", unit="m", min=0.0, max=2.0)
