@@ -105,9 +105,9 @@ def render_risers(
     for ia, a in enumerate(levels):
         for ib, b in enumerate(levels):
             h_a, h_b = float(level_h[ia]), float(level_h[ib])
-            k_a, k_b = step_of.get(int(a), -9), step_of.get(int(b), -9)
+            k_a, k_b = step_of.get(int(a)), step_of.get(int(b))
             # A flight's step that no level took: its two faces meet across it.
-            across = k_a >= 0 and k_b == k_a + 2 and (k_a + 1) not in steps
+            across = k_a is not None and k_b == k_a + 2 and (k_a + 1) not in steps
             if not (cfg.min_rise_m <= h_b - h_a <= cfg.max_rise_m or across):
                 continue
             # Columns where B's lowest pixel is just above A's highest.
@@ -140,8 +140,8 @@ def render_risers(
             fit = _robust_line(dx[known], dz[known])
             if fit is None:
                 continue
-            faces.append(_Face(int(a), int(b), h_a, h_b, k_a if k_a >= 0 else None,
-                               k_b - k_a if k_a >= 0 and k_b >= 0 else 0, across, cols, lo_row,
+            n_steps = k_b - k_a if k_a is not None and k_b is not None else 0
+            faces.append(_Face(int(a), int(b), h_a, h_b, k_a, n_steps, across, cols, lo_row,
                                hi_row, r_lo, r_hi, fit, dx[known], dz[known]))
     model = _flight_faces(faces, cfg) if step_of else None
     out = labels.copy()
@@ -287,9 +287,9 @@ def _flight_faces(faces: list[_Face], cfg: RiserConfig) -> tuple[float, float, f
     model = _faces_model(single)
     if model is None:
         return None
-    off = _faces_off(single, model)
-    worst = int(np.argmax(off)) if len(off) else 0
-    if len(off) and off[worst] > cfg.flight_face_tolerance_m:
+    off = _faces_off(single, model)  # (a model has two faces or more)
+    worst = int(np.argmax(off))
+    if off[worst] > cfg.flight_face_tolerance_m:
         single = single[:worst] + single[worst + 1:]
         model = _faces_model(single)
         if model is None or np.any(_faces_off(single, model) > cfg.flight_face_tolerance_m):
