@@ -390,6 +390,31 @@ def test_eval_planes_reports_the_up_vectors_error_where_gravity_is_known() -> No
     assert "imu_up_error_deg" not in report["summary"]
 
 
+def test_walk_times_cover_the_walk_at_the_given_spacing() -> None:
+    from wearaid.evaluate.planes import walk_times
+
+    assert walk_times(10.0, None) == pytest.approx([0.5, 3.5, 6.5])
+    every = walk_times(4.2, 0.5)
+    assert every[0] == pytest.approx(0.25) and every[-1] == pytest.approx(4.25 - 0.5)
+    assert np.allclose(np.diff(every), 0.5) and len(every) == 8
+
+
+def test_eval_planes_every_scores_frames_across_the_walk(
+    capsys: pytest.CaptureFixture[str]
+) -> None:
+    from wearaid.sim.scenario import load_scenario
+
+    duration = load_scenario("curb_up").walk.duration_s
+    assert main(["eval", "planes", "curb_up", "--every", "2.0", "--method", "tensor_voting",
+                 "--json"]) == 0
+    names = [f["name"] for f in json.loads(capsys.readouterr().out)["frames"]]
+    assert names == [f"curb_up@{t:.1f}s" for t in np.arange(1.0, duration, 2.0)]
+    assert main(["eval", "planes", "curb_up", "--every", "-1"]) == 2
+    assert "--every: expected seconds above 0, got -1.0" in capsys.readouterr().err
+    assert main(["eval", "planes", "curb_up", "--every", "1", "--times", "2"]) == 2
+    assert "give --times or --every, not both" in capsys.readouterr().err
+
+
 def test_eval_planes_rejects_a_malformed_file(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

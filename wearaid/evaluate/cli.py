@@ -61,12 +61,17 @@ def _planes_frames(args: argparse.Namespace, config: Config) -> Iterator[Any]:
         if item.endswith(".npz"):
             yield frame_from_file(Path(item), config)
     if scenario_names:
-        yield from scenario_frames(scenario_names, config, args.times, args.seed)
+        yield from scenario_frames(scenario_names, config, args.times, args.seed,
+                                   args.every)
 
 
 def _eval_planes(args: argparse.Namespace) -> int:
     from wearaid.evaluate.planes import METHODS, evaluate_frames
 
+    if args.every is not None and not args.every > 0:
+        raise ConfigError(f"--every: expected seconds above 0, got {args.every}")
+    if args.every is not None and args.times:
+        raise ConfigError("--every: give --times or --every, not both")
     config = _config(args)
     methods = list(METHODS) if args.method == "all" else [args.method]
 
@@ -224,6 +229,9 @@ def register(sub: Subparsers) -> None:
     planes.add_argument("--overlay", metavar="DIR", help="write PNGs like the paper's figures")
     planes.add_argument("--times", type=float, nargs="+", metavar="T",
                         help="walk times of the rendered frames (default: 5%%, 35%%, 65%%)")
+    planes.add_argument("--every", type=float, metavar="S",
+                        help="instead: a frame every S seconds of each walk (the whole approach "
+                        "to every step, not three moments of it)")
     planes.add_argument("--seed", type=int, default=0)
     planes.add_argument("--config", help="config file (default config/sim.yaml)")
     planes.add_argument("--json", action="store_true", help="print JSON instead of a table")

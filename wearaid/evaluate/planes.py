@@ -103,10 +103,20 @@ def frame_from_file(path: Path, config: Config) -> EvalFrame:
     )
 
 
+def walk_times(duration_s: float, every_s: float | None) -> list[float]:
+    """The walk times scored when none are given: 5%, 35% and 65% of the walk, or with
+    ``every_s`` one frame every that many seconds, the first half of it into the walk."""
+    if every_s is None:
+        return [duration_s * f for f in (0.05, 0.35, 0.65)]
+    return [float(t) for t in np.arange(every_s / 2.0, duration_s, every_s)]
+
+
 def scenario_frames(
-    names: Sequence[str], config: Config, times: Sequence[float] | None, seed: int
+    names: Sequence[str], config: Config, times: Sequence[float] | None, seed: int,
+    every_s: float | None = None,
 ) -> Iterator[EvalFrame]:
-    """Rendered frames of built-in (or file) scenarios, through our own depth stage."""
+    """Rendered frames of built-in (or file) scenarios, through our own depth stage: at
+    ``times``, else at :func:`walk_times` of each walk."""
     from wearaid.sim.render import renderer_for, rig_calibration
     from wearaid.sim.scenario import load_scenario
 
@@ -115,7 +125,7 @@ def scenario_frames(
         scenario = load_scenario(name)
         renderer = renderer_for(scenario, config.sim)
         duration = scenario.walk.duration_s
-        at = list(times) if times else [duration * f for f in (0.05, 0.35, 0.65)]
+        at = list(times) if times else walk_times(duration, every_s)
         for t in at:
             rendered = renderer.render(t, seed)
             depth = stage.process(rendered.left, rendered.right)
