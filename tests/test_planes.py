@@ -296,6 +296,19 @@ def test_up_is_estimated_without_an_imu() -> None:
     assert model.camera_height_m == pytest.approx(1.6, abs=0.03)
 
 
+def test_up_is_estimated_at_a_flights_foot_without_an_imu() -> None:
+    # Six 15 cm steps from 1.6 m, 33 cm treads: the voting smooths them into one 24° ramp,
+    # whose normals had been taken for the level (the estimate was 23° off).
+    edges = [1.6 + 0.33 * k for k in range(6)]
+    points, labels, up, K = stepped_cloud(edges, [0.15 * (k + 1) for k in range(6)],
+                                          noise_at_1m=0.004, seed=3)
+    model = detect_planes(points, CONFIG.planes, None, K=K)
+    assert model.up_source == "estimated"
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 1.0
+    assert model.camera_height_m == pytest.approx(1.6, abs=0.03)
+    assert misclassification(model.labels, labels, points)[0] < 0.1
+
+
 def test_noisy_imu_up_is_corrected_by_the_ground() -> None:
     points, _, up, K = stepped_cloud([3.0], [0.15], noise_at_1m=0.004, seed=7)
     tilt = np.array(
@@ -413,6 +426,19 @@ def test_eval_planes_every_scores_frames_across_the_walk(
     assert "--every: expected seconds above 0, got -1.0" in capsys.readouterr().err
     assert main(["eval", "planes", "curb_up", "--every", "1", "--times", "2"]) == 2
     assert "give --times or --every, not both" in capsys.readouterr().err
+
+
+def test_eval_planes_no_imu_estimates_the_up_and_reports_its_error(
+    capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["eval", "planes", "stairs_up_6", "--times", "4.2", "--no-imu",
+                 "--method", "tensor_voting", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    frame = report["frames"][0]
+    assert frame["tensor_voting"]["up_source"] == "estimated"
+    assert "imu_up_error_deg" not in frame  # no IMU was read
+    assert 0.0 <= frame["tensor_voting"]["up_error_deg"] < 5.0
+    assert frame["tensor_voting"]["misclassification"] < 0.3
 
 
 def test_eval_planes_rejects_a_malformed_file(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -57,12 +58,13 @@ def _planes_frames(args: argparse.Namespace, config: Config) -> Iterator[Any]:
 
     inputs: list[str] = list(args.inputs) or step_scenarios()
     scenario_names = [i for i in inputs if not i.endswith(".npz")]
-    for item in inputs:
-        if item.endswith(".npz"):
-            yield frame_from_file(Path(item), config)
+    frames: Iterator[Any] = (frame_from_file(Path(i), config) for i in inputs
+                             if i.endswith(".npz"))
+    for frame in frames:
+        yield dataclasses.replace(frame, up=None) if args.no_imu else frame
     if scenario_names:
-        yield from scenario_frames(scenario_names, config, args.times, args.seed,
-                                   args.every)
+        for frame in scenario_frames(scenario_names, config, args.times, args.seed, args.every):
+            yield dataclasses.replace(frame, up=None) if args.no_imu else frame
 
 
 def _eval_planes(args: argparse.Namespace) -> int:
@@ -232,6 +234,9 @@ def register(sub: Subparsers) -> None:
     planes.add_argument("--every", type=float, metavar="S",
                         help="instead: a frame every S seconds of each walk (the whole approach "
                         "to every step, not three moments of it)")
+    planes.add_argument("--no-imu", action="store_true",
+                        help="score every frame as if it came without an IMU: the up vector is "
+                        "estimated from the cloud (where gravity is known, its error is reported)")
     planes.add_argument("--seed", type=int, default=0)
     planes.add_argument("--config", help="config file (default config/sim.yaml)")
     planes.add_argument("--json", action="store_true", help="print JSON instead of a table")

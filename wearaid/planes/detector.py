@@ -672,7 +672,11 @@ def detect_planes(
     t2 = time.perf_counter()
 
     if up is None:
-        up_vec = estimate_up(normals[usable], fits.counts[usable].astype(np.float64), prior_up)
+        # From the voxels' own fits, not the voted normals: at a flight's foot the voting
+        # smooths its treads and risers into one ramp (stairs_up_6 at 4.2 s: no voted normal
+        # beyond 55° from up, most 15-35°), whose slope the dominant level then follows.
+        own = fits.is_stick & (fits.counts >= config.voxels.min_points)
+        up_vec = estimate_up(fits.normals[own], fits.counts[own].astype(np.float64), prior_up)
         source = "estimated"
     else:
         up_vec, source = prior_up, "imu"
