@@ -561,6 +561,21 @@ def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
         assert 0.0 <= fa["first_reported_s"] <= 10.0 and fa["distance_m"] > 0.0
 
 
+def test_a_walk_up_stairs_without_an_imu_estimates_up_and_warns() -> None:
+    """Every IMU read failing: the pipeline estimates up from each cloud. Walking stairs_up
+    that way had given two false alarms (a step down 1.1 m ahead, a second flight up at
+    1.4 m) while the estimate followed the flight's voted ramp."""
+    from wearaid.evaluate.hazards import evaluate_walk
+
+    sources: set[str] = set()
+    measures, _ = evaluate_walk("stairs_up", CONFIG, no_imu=True,
+                                on_frame=lambda result, _: sources.add(result.up_source))
+    assert sources == {"estimated"}
+    assert measures["recall"] == 1.0
+    assert measures["false_alarms"] <= 1
+    assert measures["first_detection_m"] >= 3.0
+
+
 def test_the_640_eyepiece_counts_a_flight_down() -> None:
     """stairs_down (three 19 cm risers, 28 cm treads) walked with the 640x480 eyepiece
     (config/sim640.yaml: matched at 320x240, its near rows at 640x480): reported early as a

@@ -150,6 +150,8 @@ def _eval_hazards(args: argparse.Namespace) -> int:
     frame_reports: list[dict[str, Any]] = []
     for path in files:
         frame = load_labelled_frame(Path(path))
+        if args.no_imu:
+            frame = dataclasses.replace(frame, up=None)
         rows = [observation_row(o) for o in hazards_in_frame(frame, config)]
         frame_reports.append({"name": frame.name, "hazards": rows})
 
@@ -173,7 +175,8 @@ def _eval_hazards(args: argparse.Namespace) -> int:
     if names:
         report = evaluate_hazards(names, config, seeds=seeds, progress=progress,
                                   overlay_dir=Path(args.overlay) if args.overlay else None,
-                                  recording=Path(args.recording) if args.recording else None)
+                                  recording=Path(args.recording) if args.recording else None,
+                                  no_imu=args.no_imu)
     if frame_reports:
         report["frames"] = frame_reports
     if args.json:
@@ -265,6 +268,8 @@ def register(sub: Subparsers) -> None:
     hz.add_argument("--seeds", type=int, default=1, metavar="N", help="render every walk with "
                     "N seeds from --seed on and pool them (one seed's figures flatter or "
                     "slander: textures and noise differ)")
+    hz.add_argument("--no-imu", action="store_true", help="walk as if every IMU read failed: "
+                    "the planes stage estimates the up vector from the cloud")
     hz.add_argument("--config", help="config file (default config/sim.yaml)")
     hz.add_argument("--json", action="store_true", help="print JSON instead of a table")
     hz.set_defaults(func=_eval_hazards)

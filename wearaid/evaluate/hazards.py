@@ -143,7 +143,7 @@ def scenario_measures(
 def evaluate_walk(
     name: str, config: Config, *, seed: int | None = None,
     on_frame: Callable[[FrameResult, list[Any]], None] | None = None,
-    recording: Path | None = None,
+    recording: Path | None = None, no_imu: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Walk one scenario through the pipeline; its measures and the raw material to pool.
 
@@ -151,7 +151,8 @@ def evaluate_walk(
     ``config.sim.seed`` when None). With ``recording``, the frames (and their up vectors) come
     from that recorded walk of the scenario (``wearaid record --scenario NAME``), played as
     fast as possible, instead of the simulator: a replay scores exactly as the live run it
-    recorded.
+    recorded. With ``no_imu`` no up vector is given to the pipeline (as when every IMU read
+    fails): the planes stage estimates it from the cloud.
     """
     from wearaid.capture.imu import open_replay_imu
     from wearaid.capture.replay import open_replay_camera
@@ -182,7 +183,9 @@ def evaluate_walk(
                 frame = camera.read()
             except EndOfStream:
                 break
-            sample = imu.read()
+            sample = None if no_imu else imu.read()
+            if no_imu:
+                frame = replace(frame, up=None)
             result = pipeline.process(frame, sample.up if sample is not None else None)
             ms.append(result.timings_ms["total"])
             expected = expected_hazards_at(scenario, frame.source_t_s, config.sim)
@@ -250,7 +253,7 @@ def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def evaluate_hazards(
     names: Sequence[str], config: Config, *, seeds: Sequence[int | None] = (None,),
     progress: Callable[[dict[str, Any]], None] | None = None,
-    overlay_dir: Path | None = None, recording: Path | None = None,
+    overlay_dir: Path | None = None, recording: Path | None = None, no_imu: bool = False,
 ) -> dict[str, Any]:
     """The JSON of ``wearaid eval hazards`` over scenario walks, each rendered with every
     seed of ``seeds`` (None: the config's). With more than one seed, ``per_seed`` holds each
@@ -268,7 +271,7 @@ def evaluate_hazards(
                 overlay = WalkOverlay(overlay_dir / folder)
                 on_frame = overlay.add
             measures, raw = evaluate_walk(name, config, seed=seed, on_frame=on_frame,
-                                          recording=recording)
+                                          recording=recording, no_imu=no_imu)
             scenarios.append(measures)
             raws.append(raw)
             by_seed.setdefault(measures["seed"], []).append(raw)
