@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import socket
 import time
 from pathlib import Path
@@ -158,6 +159,41 @@ def test_grabber_hands_over_only_the_newest_frame_and_counts_drops() -> None:
     assert all(f.up is not None and f.up[1] == -1.0 for f in taken)  # the IMU rode along
     assert [e.state for e in events] == [CameraState.STREAMING, CameraState.ENDED]
     assert camera.closed >= 1
+
+
+class FlakyImu(Imu):
+    """Reads fail from the 5th to the 44th; the others give a level camera's up."""
+
+    def __init__(self) -> None:
+        self.reads = 0
+
+    def read(self) -> ImuSample | None:
+        self.reads += 1
+        if 5 <= self.reads < 45:
+            raise DeviceError("i2c: no ack")
+        return ImuSample(time.monotonic(), np.array([0.0, -1.0, 0.0]))
+
+
+def test_grabber_goes_on_without_a_failing_imu_and_logs_it_twice(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    camera, imu = CountingCamera(end_after=60), FlakyImu()
+    events: list[CameraEvent] = []
+    grabber = _grabber(lambda: (camera, imu), events)
+    taken: list[StereoFrame] = []
+    failing_seen = False
+    with caplog.at_level(logging.WARNING, logger="wearaid.daemon.grabber"):
+        grabber.start()
+        while (frame := grabber.take(0.5)) is not None:
+            taken.append(frame)
+            failing_seen |= grabber.imu_failing
+    assert grabber.stop(2.0)
+    assert grabber.frames_read == 60 and grabber.imu_failures == 40
+    assert failing_seen and not grabber.imu_failing  # reads came back
+    assert any(f.up is None for f in taken) and taken[-1].up is not None
+    imu_lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("imu:")]
+    assert imu_lines == ["imu: reads failing, up is estimated from the cloud: i2c: no ack",
+                         "imu: reads back (40 failed so far)"]  # fmt: skip
 
 
 def test_grabber_reopens_a_lost_camera_with_backoff() -> None:

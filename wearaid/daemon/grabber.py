@@ -82,6 +82,8 @@ class FrameGrabber:
         self.frames_dropped = 0  # read but replaced before anyone took them
         self.bad_frames = 0
         self.frames_skipped = 0  # never delivered by the source (index gaps: it fell behind)
+        self.imu_failures = 0  # IMU reads that raised (those frames went without an up)
+        self.imu_failing = False  # the last IMU read raised: up comes from the cloud meanwhile
         self._last_index: int | None = None
         self.last_attempt_s: float | None = None
         self.state = CameraState.OPENING
@@ -123,6 +125,23 @@ class FrameGrabber:
     def alive(self) -> bool:
         """Whether the capture thread is running."""
         return self._thread is not None and self._thread.is_alive()
+
+    def _with_up(self, imu: Imu, frame: StereoFrame) -> StereoFrame:
+        """The frame with the IMU's up vector; without one where the read fails (the planes
+        stage then estimates it from the cloud). A failing IMU is logged when it starts and
+        when it ends, not at every frame."""
+        try:
+            sample = imu.read()
+        except DeviceError as exc:
+            self.imu_failures += 1
+            if not self.imu_failing:
+                self.imu_failing = True
+                log.warning("imu: reads failing, up is estimated from the cloud: %s", exc)
+            return frame
+        if self.imu_failing:
+            self.imu_failing = False
+            log.warning("imu: reads back (%d failed so far)", self.imu_failures)
+        return frame if sample is None else replace(frame, up=sample.up)
 
     def _emit(self, state: CameraState, error: str = "", attempt: int = 0) -> None:
         self.state = state
@@ -172,13 +191,7 @@ class FrameGrabber:
                 log.warning("camera: bad frame skipped: %s", exc)
                 continue
             if self._imu is not None and frame.up is None:
-                try:
-                    sample = self._imu.read()
-                except DeviceError as exc:
-                    log.warning("imu: read failed, frame goes without: %s", exc)
-                    sample = None
-                if sample is not None:
-                    frame = replace(frame, up=sample.up)
+                frame = self._with_up(self._imu, frame)
             if not streamed:
                 self._emit(CameraState.STREAMING)
                 streamed = True

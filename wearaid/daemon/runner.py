@@ -896,6 +896,8 @@ class Daemon:
             problems.append("audio offline")
         if self._belt is None or self._belt_link_state is LinkState.LOST:
             problems.append("belt offline")
+        if self._grabber is not None and self._grabber.imu_failing:
+            problems.append("imu offline (up from the cloud)")
         return problems
 
     def _status_line(self, now: float) -> str:
