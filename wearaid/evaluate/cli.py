@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import math
 import sys
@@ -58,13 +59,11 @@ def _planes_frames(args: argparse.Namespace, config: Config) -> Iterator[Any]:
 
     inputs: list[str] = list(args.inputs) or step_scenarios()
     scenario_names = [i for i in inputs if not i.endswith(".npz")]
-    frames: Iterator[Any] = (frame_from_file(Path(i), config) for i in inputs
-                             if i.endswith(".npz"))
-    for frame in frames:
+    files = (frame_from_file(Path(i), config) for i in inputs if i.endswith(".npz"))
+    rendered = (scenario_frames(scenario_names, config, args.times, args.seed, args.every)
+                if scenario_names else iter(()))
+    for frame in itertools.chain(files, rendered):
         yield dataclasses.replace(frame, up=None) if args.no_imu else frame
-    if scenario_names:
-        for frame in scenario_frames(scenario_names, config, args.times, args.seed, args.every):
-            yield dataclasses.replace(frame, up=None) if args.no_imu else frame
 
 
 def _eval_planes(args: argparse.Namespace) -> int:

@@ -183,9 +183,10 @@ def evaluate_walk(
                 frame = camera.read()
             except EndOfStream:
                 break
-            sample = None if no_imu else imu.read()
             if no_imu:
-                frame = replace(frame, up=None)
+                sample, frame = None, replace(frame, up=None)
+            else:
+                sample = imu.read()
             result = pipeline.process(frame, sample.up if sample is not None else None)
             ms.append(result.timings_ms["total"])
             expected = expected_hazards_at(scenario, frame.source_t_s, config.sim)
