@@ -420,8 +420,17 @@ def test_eval_planes_every_scores_frames_across_the_walk(
     duration = load_scenario("curb_up").walk.duration_s
     assert main(["eval", "planes", "curb_up", "--every", "2.0", "--method", "tensor_voting",
                  "--json"]) == 0
-    names = [f["name"] for f in json.loads(capsys.readouterr().out)["frames"]]
+    report = json.loads(capsys.readouterr().out)
+    names = [f["name"] for f in report["frames"]]
     assert names == [f"curb_up@{t:.1f}s" for t in np.arange(1.0, duration, 2.0)]
+    # the summary per walk: its frames, mean, max and how many are above 0.05
+    walk = report["summary"]["walks"]["curb_up"]
+    values = [f["tensor_voting"]["misclassification"] for f in report["frames"]]
+    assert walk["frames"] == len(names)
+    assert walk["tensor_voting"]["mean"] == pytest.approx(np.mean(values))
+    assert walk["tensor_voting"]["max"] == pytest.approx(max(values))
+    assert walk["tensor_voting"]["over_0.05"] == sum(v > 0.05 for v in values)
+    assert report["summary"]["tensor_voting"]["over_0.05"] == walk["tensor_voting"]["over_0.05"]
     assert main(["eval", "planes", "curb_up", "--every", "-1"]) == 2
     assert "--every: expected seconds above 0, got -1.0" in capsys.readouterr().err
     assert main(["eval", "planes", "curb_up", "--every", "1", "--times", "2"]) == 2

@@ -97,10 +97,19 @@ def _eval_planes(args: argparse.Namespace) -> int:
     ]
     print_table(headers, rows)
     summary = report["summary"]
+    walks = summary.get("walks", {})
+    if walks:
+        print()
+        print_table(["walk", "frames"] + [f"{m} mean / max / over 0.05" for m in methods],
+                    [[w, str(v["frames"])]
+                     + [f"{_fmt(v[m]['mean'])} / {_fmt(v[m]['max'])} / {v[m]['over_0.05']}"
+                        for m in methods]
+                     for w, v in walks.items()])  # fmt: skip
+        print()
     for m in methods:
         s = summary[m]
-        print(f"{m}: mean {_fmt(s['mean'])}, max {_fmt(s['max'])}, median "
-              f"{_fmt(s['median_ms'], 1)} ms per frame")
+        print(f"{m}: mean {_fmt(s['mean'])}, max {_fmt(s['max'])}, {s['over_0.05']} frames over "
+              f"0.05, median {_fmt(s['median_ms'], 1)} ms per frame")
     ups = [(m, summary[m].get("up_error_deg")) for m in methods]
     for m, up in [*ups, ("imu", summary.get("imu_up_error_deg"))]:
         if up:

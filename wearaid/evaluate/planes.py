@@ -188,6 +188,27 @@ def _spread(values: Sequence[float]) -> dict[str, float]:
             "max": float(np.max(values))}
 
 
+def _by_walk(results: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
+    """Per rendered walk (frames named ``walk@t``): each method's mean and max
+    misclassification and how many of its frames are above 0.05."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in results:
+        if "@" in r["name"]:
+            groups.setdefault(r["name"].rsplit("@", 1)[0], []).append(r)
+    walks: dict[str, Any] = {}
+    for walk, frames in groups.items():
+        walks[walk] = {"frames": len(frames)}
+        for method in methods:
+            vals = np.array([f[method]["misclassification"] for f in frames], dtype=np.float64)
+            vals = vals[np.isfinite(vals)]
+            walks[walk][method] = {
+                "mean": float(vals.mean()) if len(vals) else float("nan"),
+                "max": float(vals.max()) if len(vals) else float("nan"),
+                "over_0.05": int(np.sum(vals > 0.05)),
+            }
+    return walks
+
+
 def evaluate_frames(
     frames: Iterator[EvalFrame], config: Config, methods: Sequence[str],
     overlay_dir: Path | None, progress: Any = None,
@@ -229,11 +250,15 @@ def evaluate_frames(
         summary[method] = {
             "mean": float(np.mean(vals)) if vals else float("nan"),
             "max": float(np.max(vals)) if vals else float("nan"),
+            "over_0.05": int(np.sum(np.asarray(vals) > 0.05)),
             "median_ms": float(np.median(times)) if times else float("nan"),
         }
         ups = [r[method]["up_error_deg"] for r in results if "up_error_deg" in r[method]]
         if ups:  # how far the model's up is from gravity, where the truth is known
             summary[method]["up_error_deg"] = _spread(ups)
+    walks = _by_walk(results, methods)
+    if walks:
+        summary["walks"] = walks
     imu = [r["imu_up_error_deg"] for r in results if "imu_up_error_deg" in r]
     if imu:
         summary["imu_up_error_deg"] = _spread(imu)
