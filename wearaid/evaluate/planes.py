@@ -188,25 +188,24 @@ def _spread(values: Sequence[float]) -> dict[str, float]:
             "max": float(np.max(values))}
 
 
+def _scores(frames: Sequence[dict[str, Any]], method: str) -> dict[str, Any]:
+    """A method's mean and max misclassification over ``frames`` and how many of them are
+    above 0.05 (frames with nothing scored left out)."""
+    vals = np.array([f[method]["misclassification"] for f in frames], dtype=np.float64)
+    vals = vals[np.isfinite(vals)]
+    return {"mean": float(vals.mean()) if len(vals) else float("nan"),
+            "max": float(vals.max()) if len(vals) else float("nan"),
+            "over_0.05": int(np.sum(vals > 0.05))}
+
+
 def _by_walk(results: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
-    """Per rendered walk (frames named ``walk@t``): each method's mean and max
-    misclassification and how many of its frames are above 0.05."""
+    """:func:`_scores` per rendered walk (frames named ``walk@t``), with its frame count."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in results:
         if "@" in r["name"]:
             groups.setdefault(r["name"].rsplit("@", 1)[0], []).append(r)
-    walks: dict[str, Any] = {}
-    for walk, frames in groups.items():
-        walks[walk] = {"frames": len(frames)}
-        for method in methods:
-            vals = np.array([f[method]["misclassification"] for f in frames], dtype=np.float64)
-            vals = vals[np.isfinite(vals)]
-            walks[walk][method] = {
-                "mean": float(vals.mean()) if len(vals) else float("nan"),
-                "max": float(vals.max()) if len(vals) else float("nan"),
-                "over_0.05": int(np.sum(vals > 0.05)),
-            }
-    return walks
+    return {walk: {"frames": len(frames), **{m: _scores(frames, m) for m in methods}}
+            for walk, frames in groups.items()}
 
 
 def evaluate_frames(
@@ -244,13 +243,9 @@ def evaluate_frames(
             progress(entry)
     summary: dict[str, Any] = {}
     for method in methods:
-        vals = [r[method]["misclassification"] for r in results
-                if np.isfinite(r[method]["misclassification"])]
         times = [r[method]["ms"] for r in results]
         summary[method] = {
-            "mean": float(np.mean(vals)) if vals else float("nan"),
-            "max": float(np.max(vals)) if vals else float("nan"),
-            "over_0.05": int(np.sum(np.asarray(vals) > 0.05)),
+            **_scores(results, method),
             "median_ms": float(np.median(times)) if times else float("nan"),
         }
         ups = [r[method]["up_error_deg"] for r in results if "up_error_deg" in r[method]]
