@@ -345,6 +345,30 @@ def test_a_strip_of_ground_corrects_the_imu_up_only_within_an_imus_error() -> No
     assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
 
 
+def test_a_level_a_step_up_is_no_ground_for_the_up_where_its_riser_smears_into_it() -> None:
+    # 1.6 m before a 17 cm step up the walker's own level is a strip at the bottom of the view
+    # and the upper level has more points: it is the ground the up is refined on. Stereo smears
+    # the riser's top into its near part (here 2 cm low over the first 25 cm, along the rays,
+    # as step_up reads 1.8 m ahead): fitted with those points it tilted the up by 2.5° (and put
+    # the camera 6 cm low); without them what is left is a strip, and the IMU's up stands.
+    edge, rise = 1.6, 0.17
+    points, _, up, K = stepped_cloud([edge], [rise], noise_at_1m=0.002, seed=3)
+    p = points.astype(np.float64)
+    forward = np.array([0.0, 0.0, 1.0]) - up[2] * up
+    forward /= np.linalg.norm(forward)
+    height, along = p @ up + 1.6, p @ forward
+    smeared = (np.abs(height - rise) < 0.03) & (along >= edge) & (along < edge + 0.25)
+    assert smeared.sum() > 3000
+    dist = np.linalg.norm(p, axis=-1)
+    ray_up = (p @ up) / dist
+    p *= np.where(smeared, (dist - 0.02 / ray_up) / dist, 1.0)[..., None]
+    c, s = math.cos(0.005), math.sin(0.005)
+    imu = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) @ up  # 0.3 degrees off
+    model = detect_planes(p.astype(np.float32), CONFIG.planes, imu, K=K)
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
+    assert model.camera_height_m == pytest.approx(1.6, abs=0.015)
+
+
 def test_misclassification_counts_unassigned_points() -> None:
     truth = np.array([[LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_HORIZONTAL, 0]], dtype=np.uint8)
     predicted = np.array([[LABEL_HORIZONTAL, 0, LABEL_VERTICAL, LABEL_VERTICAL]], dtype=np.uint8)

@@ -72,9 +72,10 @@ class ClusterConfig:
     )
     up_min_plane_points: int = param(2000, help="a level plane needs this many points to "
                                      "correct the up vector", min=10, max=10000000)
-    up_step_band_m: float = param(0.4, help="before a step up, the ground's band this deep "
-                                  "(camera z) in front of the step is left out of the up fit",
-                                  unit="m", min=0.0, max=5.0)
+    up_step_band_m: float = param(0.4, help="next to a riser (before a step up, or after "
+                                  "one where the ground is the upper level) the ground's band "
+                                  "this deep (camera z) is left out of the up fit", unit="m",
+                                  min=0.0, max=5.0)
     step_rise_m: tuple[float, float] = param(
         (0.04, 0.3), help="rise of a level over the ground that makes it a step up, for the up fit",
         unit="m", min=0.0, max=2.0)

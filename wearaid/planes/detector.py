@@ -498,7 +498,15 @@ def _refined_up(
     mask = near & (point_plane == ground)
     if mask.sum() < cfg.up_min_plane_points:
         return up
-    trimmed = _before_step_up(points, point_plane, plane_normals, up, ground, mask, cfg)
+    trimmed, after_step = _clear_of_risers(points, point_plane, plane_normals, up, ground, mask,
+                                           cfg)
+    if after_step and (trimmed.sum() < cfg.up_min_plane_points
+                       or _span(points[..., 2][trimmed]) < cfg.up_min_span_m):
+        # The far strip of a level a step up: no plane to refine on (step_up 1.8 m ahead: its
+        # 27 cm fitted, 0.4 -> 4.7° off; fitted untrimmed, 1.9°; the frame's error 0.012 ->
+        # 0.085). The nearest level's strip before a step up, below, is the best-measured ground
+        # there is (step_up 2 m ahead: 0.9 -> 0.5°).
+        return up
     if trimmed.sum() >= cfg.up_min_plane_points:
         mask = trimmed
     elif _span(points[..., 2][mask]) < cfg.up_min_span_m:
@@ -513,23 +521,28 @@ def _refined_up(
     return _level_as_up(abc, up, anchor, cfg.up_correction_max_deg)
 
 
-def _before_step_up(
+def _clear_of_risers(
     points: NDArray[np.float32], point_plane: NDArray[np.int32],
     plane_normals: NDArray[np.float64], up: NDArray[np.float64], ground: int,
     mask: NDArray[np.bool_], cfg: ClusterConfig,
-) -> NDArray[np.bool_]:
-    """The ground's points for the up fit, without those near a step up beyond it.
+) -> tuple[NDArray[np.bool_], bool]:
+    """The ground's points for the up fit, without those a riser's smear reaches, and whether
+    the ground is a level a step up whose near part was left out.
 
     Where a level a step above the ground begins just beyond the ground's far edge, stereo
     smears the riser's foot into the ground: those points, the farthest, tilt the ground's fit
-    by most (0.74° on an analytic 15 cm step 2 m ahead, with a perfect IMU up). A step down
-    has no such foot: its edge, the ground's leverage, is kept.
+    by most (0.74° on an analytic 15 cm step 2 m ahead, with a perfect IMU up). Where the
+    ground is itself the level a step up (right before a step up, the walker's own level is a
+    strip at the bottom of the view, and the upper level has more points), the riser's top
+    smears into the ground's near part the same way (step_up 1.8 m ahead: 2 cm low over its
+    first 25 cm of depth). A step down has no such foot: its edge, the ground's leverage, is
+    kept. ``up_step_band_m`` of depth next to the riser is left out, either side.
     """
     cos = plane_normals @ up
     # the class's bound, not the correction's: a tread 2 m ahead fits 10-20° off a 1° wrong up
     level = np.flatnonzero(np.abs(cos) >= np.cos(np.radians(cfg.horizontal_max_deg)))
     if len(level) < 2:
-        return mask
+        return mask, False
     # A few thousand points of each plane are plenty for its medians: stride the image.
     idx = np.flatnonzero(point_plane.reshape(-1) >= 0)
     idx = idx[:: max(1, len(idx) // (4 * cfg.up_fit_points))]
@@ -538,21 +551,29 @@ def _before_step_up(
     height = pts @ up.astype(np.float32)
     on_ground = pid_of == ground
     if on_ground.sum() < 10:
-        return mask
-    g_far = float(np.percentile(pts[on_ground, 2], 95))
+        return mask, False
+    g_near, g_far = (float(v) for v in np.percentile(pts[on_ground, 2], [5.0, 95.0]))
     g_h = float(np.median(height[on_ground]))
-    nearest_step = np.inf
+    step_up_at, step_below_to = np.inf, -np.inf
+    lo, hi = cfg.step_rise_m
     for pid in level:
         sel = pid_of == pid
         if pid == ground or sel.sum() < 10:
             continue
         rise = float(np.median(height[sel])) - g_h
-        z_near = float(np.percentile(pts[sel, 2], 5))
-        if cfg.step_rise_m[0] <= rise <= cfg.step_rise_m[1] and abs(z_near - g_far) <= 0.5:
-            nearest_step = min(nearest_step, z_near)
-    if not np.isfinite(nearest_step):
-        return mask
-    return mask & (points[..., 2] <= nearest_step - cfg.up_step_band_m)
+        z_near, z_far = (float(v) for v in np.percentile(pts[sel, 2], [5.0, 95.0]))
+        if lo <= rise <= hi and abs(z_near - g_far) <= 0.5:
+            step_up_at = min(step_up_at, z_near)  # a step up beyond the ground
+        if lo <= -rise <= hi and abs(z_far - g_near) <= 0.5:
+            step_below_to = max(step_below_to, z_far)  # the ground is a step up from it
+    after_step = bool(np.isfinite(step_below_to))
+    if not (np.isfinite(step_up_at) or after_step):
+        return mask, False
+    depth = points[..., 2]
+    with np.errstate(invalid="ignore"):
+        keep = (depth <= step_up_at - cfg.up_step_band_m) & (
+            depth >= step_below_to + cfg.up_step_band_m)
+    return mask & keep, after_step
 
 
 def _upright(clusters: _VoxelClusters) -> NDArray[np.bool_]:
