@@ -351,8 +351,10 @@ def test_a_level_a_step_up_is_no_ground_for_the_up_where_its_riser_smears_into_i
     # the riser's top into its near part (here 2 cm low over the first 25 cm, along the rays,
     # as step_up reads 1.8 m ahead): fitted with those points it tilted the up by 2.5° (and put
     # the camera 6 cm low); without them what is left is a strip, and the IMU's up stands.
+    # Beyond, 3 m on, the walker's level again (a curb up and down): the offset vote makes one
+    # plane of both parts of it, so only its near part tells where the riser stands.
     edge, rise = 1.6, 0.17
-    points, _, up, K = stepped_cloud([edge], [rise], noise_at_1m=0.002, seed=3)
+    points, _, up, K = stepped_cloud([edge, edge + 3.0], [rise, 0.0], noise_at_1m=0.002, seed=3)
     p = points.astype(np.float64)
     forward = np.array([0.0, 0.0, 1.0]) - up[2] * up
     forward /= np.linalg.norm(forward)

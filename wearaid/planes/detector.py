@@ -561,11 +561,19 @@ def _clear_of_risers(
         if pid == ground or sel.sum() < 10:
             continue
         rise = float(np.median(height[sel])) - g_h
-        z_near, z_far = (float(v) for v in np.percentile(pts[sel, 2], [5.0, 95.0]))
-        if lo <= rise <= hi and abs(z_near - g_far) <= 0.5:
-            step_up_at = min(step_up_at, z_near)  # a step up beyond the ground
-        if lo <= -rise <= hi and abs(z_far - g_near) <= 0.5:
-            step_below_to = max(step_below_to, z_far)  # the ground is a step up from it
+        z = pts[sel, 2]
+        if lo <= rise <= hi:
+            z_near = float(np.percentile(z, 5.0))
+            if abs(z_near - g_far) <= 0.5:
+                step_up_at = min(step_up_at, z_near)  # a step up beyond the ground
+        elif lo <= -rise <= hi:
+            # The ground is a step up from this level: where the level's near part ends (the
+            # offset vote may have merged far parts into it: curb_up's walkway, 1.9-5.2 m).
+            before = z[z <= g_near + 0.1]
+            if len(before) >= 10:
+                z_far = float(np.percentile(before, 95.0))
+                if g_near - z_far <= 0.5:
+                    step_below_to = max(step_below_to, z_far)
     after_step = bool(np.isfinite(step_below_to))
     if not (np.isfinite(step_up_at) or after_step):
         return mask, False
