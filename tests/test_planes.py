@@ -407,7 +407,29 @@ def test_eval_planes_scores_a_labelled_frame_file(
     assert 0.0 <= frame["tensor_voting"]["misclassification"] < 0.1
     assert frame["ransac"]["planes"] >= 2
     assert set(report["summary"]) >= {"ransac", "tensor_voting", "range_m"}
-    assert (tmp_path / "ov" / "step.png").is_file()
+    import cv2
+
+    figure = cv2.imread(str(tmp_path / "ov" / "step.png"))
+    # two rows (the classes; where each method is wrong) of four panels with their titles
+    assert figure.shape == (2 * (points.shape[0] + 22), 4 * points.shape[1], 3)
+
+
+def test_the_error_panel_marks_each_kind_of_wrong_point() -> None:
+    from wearaid.evaluate.planes import _ERROR_COLOURS, EvalFrame, error_image
+
+    truth = np.array([[LABEL_HORIZONTAL, LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_VERTICAL, 0,
+                       LABEL_HORIZONTAL]], dtype=np.uint8)
+    predicted = np.array([[LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_HORIZONTAL, 0,
+                           LABEL_VERTICAL, LABEL_VERTICAL]], dtype=np.uint8)
+    points = np.ones((1, 6, 3), dtype=np.float32)
+    points[0, 5] = np.nan  # not scored: stays dim
+    frame = EvalFrame("row", points, truth, None, None, None, 1.6)
+    base = np.full((1, 6, 3), 90, dtype=np.uint8)
+    img = error_image(base, frame, predicted)
+    dim = (30, 30, 30)
+    expected = [dim, _ERROR_COLOURS["level read upright"], _ERROR_COLOURS["upright read level"],
+                _ERROR_COLOURS["unassigned"], dim, dim]
+    assert [tuple(int(c) for c in px) for px in img[0]] == expected
 
 
 def test_eval_planes_reports_the_up_vectors_error_where_gravity_is_known() -> None:

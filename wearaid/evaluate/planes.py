@@ -160,27 +160,70 @@ def colour_labels(labels: NDArray[np.uint8], valid: NDArray[np.bool_] | None = N
     return out
 
 
+#: Colours (BGR) of the overlays' error row: none of the classes' colours.
+_ERROR_COLOURS = {
+    "level read upright": (230, 60, 230),  # magenta
+    "upright read level": (230, 230, 40),  # cyan
+    "unassigned": (40, 230, 230),  # yellow
+}
+
+
+def error_image(base: NDArray[np.uint8], frame: EvalFrame, labels: NDArray[np.uint8]) -> (
+    NDArray[np.uint8]
+):
+    """Where a method's labels are wrong, over the dimmed input: a level point read upright
+    magenta, an upright point read level cyan, a scored point left unassigned yellow (the
+    points the measure counts; the rest stays dim)."""
+    scored = ((frame.labels == LABEL_HORIZONTAL) | (frame.labels == LABEL_VERTICAL)) & (
+        np.isfinite(frame.points).all(axis=2))
+    out = base // 3
+    wrong = {
+        "level read upright": scored & (frame.labels == LABEL_HORIZONTAL)
+        & (labels == LABEL_VERTICAL),
+        "upright read level": scored & (frame.labels == LABEL_VERTICAL)
+        & (labels == LABEL_HORIZONTAL),
+        "unassigned": scored & (labels != LABEL_HORIZONTAL) & (labels != LABEL_VERTICAL),
+    }
+    for kind, mask in wrong.items():
+        out[mask] = _ERROR_COLOURS[kind]
+    return out
+
+
 def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel]) -> None:
-    """Write the paper's figure: input, ground truth, ransac, tensor voting, side by side."""
+    """Write the paper's figure: input, ground truth, ransac, tensor voting, side by side; and
+    under each method, where it is wrong (:func:`error_image`) and its misclassification."""
     valid = np.asarray(np.isfinite(frame.points).all(axis=2), dtype=bool)
     if frame.image is not None:
-        base = cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR)
+        base = np.asarray(cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
     else:
         z = np.nan_to_num(frame.points[..., 2], nan=0.0)
         scale = 255.0 / max(float(z.max()), 1e-6)
-        base = cv2.applyColorMap((z * scale).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
-    panels = [("input", base), ("ground truth", colour_labels(frame.labels))]
+        base = np.asarray(cv2.applyColorMap((z * scale).astype(np.uint8), cv2.COLORMAP_VIRIDIS),
+                          dtype=np.uint8)
+    panels: list[tuple[str, NDArray[np.uint8] | None]] = [
+        ("input", base), ("ground truth", colour_labels(frame.labels))]
+    legend = np.zeros_like(base)
+    for i, (kind, colour) in enumerate(_ERROR_COLOURS.items()):
+        cv2.putText(legend, kind, (4, 20 + 20 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+                    cv2.LINE_AA)
+    errors: list[tuple[str, NDArray[np.uint8] | None]] = [("errors", legend), ("", None)]
     for method, model in models.items():
         panels.append((method, colour_labels(model.labels, valid)))
+        mis, _ = misclassification(model.labels, frame.labels, frame.points)
+        errors.append((f"{method}: {mis:.3f} wrong", error_image(base, frame, model.labels)))
     height, width = base.shape[:2]
-    tiles = []
-    for title, img in panels:
-        tile = np.zeros((height + 22, width, 3), dtype=np.uint8)
-        tile[22:] = img
-        cv2.putText(tile, title, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                    cv2.LINE_AA)
-        tiles.append(tile)
-    cv2.imwrite(str(path), np.concatenate(tiles, axis=1))
+    rows = []
+    for row in (panels, errors):
+        tiles = []
+        for title, img in row:
+            tile = np.zeros((height + 22, width, 3), dtype=np.uint8)
+            if img is not None:
+                tile[22:] = img
+            cv2.putText(tile, title, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+            tiles.append(tile)
+        rows.append(np.concatenate(tiles, axis=1))
+    cv2.imwrite(str(path), np.concatenate(rows, axis=0))
 
 
 def _spread(values: Sequence[float]) -> dict[str, float]:
