@@ -216,6 +216,33 @@ def test_a_real_slope_keeps_its_tilted_cluster() -> None:
     assert np.mean(model.labels[on_slope] == LABEL_OTHER) > 0.85
 
 
+def test_a_fitted_plane_takes_the_class_of_its_tilts_zone() -> None:
+    # Clusters voted at 1, 21 (tilted) and 89 degrees: a plane fitted 15-19° from level is a
+    # level, one between the zones joins the nearest cluster, one beyond 70° is upright.
+    from wearaid.planes.detector import OTHER, _fitted_class
+
+    cfg = CONFIG.planes.clustering
+    assert cfg.horizontal_max_deg == 20.0 and cfg.vertical_min_deg == 70.0
+    tilts = np.array([2.0, 15.0, 19.5, 21.0, 40.0, 60.0, 75.0])
+    classes = _fitted_class(tilts, np.array([1.0, 21.0, 89.0]), cfg)
+    assert classes.tolist() == [HORIZONTAL, HORIZONTAL, HORIZONTAL, OTHER, OTHER, VERTICAL,
+                                VERTICAL]
+
+
+def test_looking_down_a_flight_pitched_40_degrees_its_treads_are_level() -> None:
+    """The eyepiece pitched 40° (a walker looking down) at the top of stairs_down_5: its treads
+    fill the view and, smeared, voted a tilted cluster that made 0.463 of the points 'other'."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    config = dataclasses.replace(CONFIG, sim=dataclasses.replace(CONFIG.sim, pitch_deg=40.0))
+    frame = next(scenario_frames(["stairs_down_5"], config, [6.5], seed=0))
+    model, _ = run_method(frame, config, "tensor_voting")
+    wrong, _ = misclassification(model.labels, frame.labels, frame.points)
+    assert wrong < 0.2
+    level = frame.labels == LABEL_HORIZONTAL
+    assert np.mean(model.labels[level] == LABEL_OTHER) < 0.15
+
+
 def _fits_at_angles(angle_weight: list[tuple[float, int]]) -> VoxelFits:
     """Stick voxels whose normals stand the given angles from up (0, -1, 0), with counts."""
     tilt = np.radians([a for a, _ in angle_weight])

@@ -334,6 +334,24 @@ def _fitted_tilt_only(
     return kept
 
 
+def _fitted_class(
+    tilt_deg: NDArray[np.float64], peaks: NDArray[np.float64], cfg: ClusterConfig
+) -> NDArray[np.int64]:
+    """The class of a fitted plane (or a voxel of the tilted cluster): that of the zone its
+    tilt lies in (level within ``horizontal_max_deg``, upright beyond ``vertical_min_deg``),
+    and between the zones the nearest orientation cluster's.
+
+    Looking down a flight with the eyepiece pitched 40°, its treads fill the view and stereo
+    smears each nosing's drop into them: the voxels vote a tilted cluster (21°), but the planes
+    fitted to its points lie 15-18° from level; joining the nearest cluster made them all
+    'other' (stairs_down_5 at 6.5 s, 0.463 of its points wrong; 0.151 by zone). A real slope,
+    fitted between the zones, keeps the tilted cluster's class.
+    """
+    by_peak = _class_by_peaks(tilt_deg, peaks, cfg)
+    return np.where(tilt_deg <= cfg.horizontal_max_deg, HORIZONTAL,
+                    np.where(tilt_deg >= cfg.vertical_min_deg, VERTICAL, by_peak))
+
+
 def _class_by_peaks(
     angle_deg: NDArray[np.float64], peaks: NDArray[np.float64], cfg: ClusterConfig
 ) -> NDArray[np.int64]:
@@ -728,10 +746,13 @@ def detect_planes(
             break
     upright = _upright(clusters)
     n_planes = clusters.n_planes
-    plane_cls = _class_by_peaks(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
+    plane_cls = _fitted_class(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
-    vox_cls = clusters.cls.astype(np.uint8)
+    # (a voxel of the tilted cluster by its zone, as the planes)
+    vox_cls = np.where(clusters.cls == OTHER,
+                       _fitted_class(_angle_to_up(normals, up_vec), clusters.angle_peaks, cfg),
+                       clusters.cls).astype(np.uint8)
     cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.uint8)
     order = np.argsort(fits.counts)  # larger voxels written last win
     cell_cls[fits.cell_of[order]] = vox_cls[order]
@@ -759,7 +780,7 @@ def detect_planes(
         s_abc[~ok] = abc[seg_plane[~ok]]
         s_n, s_d = plane_from_abc(s_abc)
         s_tilt = _angle_to_up(s_n, up_vec)
-        s_cls = _class_by_peaks(s_tilt, clusters.angle_peaks, cfg)
+        s_cls = _fitted_class(s_tilt, clusters.angle_peaks, cfg)
         below = -(mean @ up_vec)  # depth of each segment's centroid below the camera
         s_count = sums[:, 0].astype(np.int64)
         horiz = np.flatnonzero(s_cls == HORIZONTAL)
