@@ -218,15 +218,39 @@ def test_a_real_slope_keeps_its_tilted_cluster() -> None:
 
 def test_a_fitted_plane_takes_the_class_of_its_tilts_zone() -> None:
     # Clusters voted at 1, 21 (tilted) and 89 degrees: a plane fitted 15-19° from level is a
-    # level, one between the zones joins the nearest cluster, one beyond 70° is upright.
+    # level, one beyond 70° upright; between the zones one rising ahead joins the nearest
+    # cluster, one descending ahead below the walker (a flight down's treads, smeared) up to
+    # 45° is a level.
     from wearaid.planes.detector import OTHER, _fitted_class
+    from wearaid.planes.geometry import up_from_pitch
 
     cfg = CONFIG.planes.clustering
-    assert cfg.horizontal_max_deg == 20.0 and cfg.vertical_min_deg == 70.0
-    tilts = np.array([2.0, 15.0, 19.5, 21.0, 40.0, 60.0, 75.0])
-    classes = _fitted_class(tilts, np.array([1.0, 21.0, 89.0]), cfg)
-    assert classes.tolist() == [HORIZONTAL, HORIZONTAL, HORIZONTAL, OTHER, OTHER, VERTICAL,
-                                VERTICAL]
+    assert (cfg.horizontal_max_deg, cfg.vertical_min_deg, cfg.downhill_level_max_deg) == (
+        20.0, 70.0, 45.0)
+    up = up_from_pitch(30.0)
+    forward = body_rotation(up)[2]
+
+    def leaning(tilt_deg: float, ahead: bool) -> NDArray[np.float64]:
+        t = math.radians(tilt_deg)
+        return math.cos(t) * up + (1.0 if ahead else -1.0) * math.sin(t) * forward
+
+    tilts = [2.0, 15.0, 19.5, 21.0, 40.0, 60.0, 75.0]
+    peaks = np.array([1.0, 21.0, 89.0])
+    def below(ids: NDArray[np.int64]) -> NDArray[np.bool_]:  # below the walker's level
+        return np.ones(len(ids), dtype=bool)
+
+    def above(ids: NDArray[np.int64]) -> NDArray[np.bool_]:
+        return np.zeros(len(ids), dtype=bool)
+
+    rising = _fitted_class(np.array([leaning(t, False) for t in tilts]), up, peaks, cfg, below)
+    assert rising.tolist() == [HORIZONTAL, HORIZONTAL, HORIZONTAL, OTHER, OTHER, VERTICAL,
+                               VERTICAL]
+    # (the sign of a normal does not matter: the detector's face the camera)
+    descending = np.array([-leaning(t, True) for t in tilts])
+    assert _fitted_class(descending, up, peaks, cfg, below).tolist() == [
+        HORIZONTAL, HORIZONTAL, HORIZONTAL, HORIZONTAL, HORIZONTAL, VERTICAL, VERTICAL]
+    # Above the walker's level (a plane across a far flight up's treads and risers), no.
+    assert _fitted_class(descending, up, peaks, cfg, above).tolist() == rising.tolist()
 
 
 def test_looking_down_a_flight_pitched_40_degrees_its_treads_are_level() -> None:

@@ -112,6 +112,11 @@ class ClusterConfig:
                                      "where the voxels' own fits have a tilted peak this many "
                                      "times the valley between it and the level or upright "
                                      "peak", min=1.0, max=10.0)
+    downhill_level_max_deg: float = param(
+        45.0, help="a plane tilted between the level and upright zones that descends away from "
+        "the walker, up to this tilt, is a flight down's treads (its risers face away; stereo "
+        "smears the nosings' drops into one slope): level, not 'other' (0: off)", unit="deg",
+        min=0.0, max=70.0)
     azimuth_bin_deg: float = param(3.0, help="bin of the vertical planes' azimuth histogram",
                                    unit="deg", min=0.5, max=30.0)
     azimuth_window_deg: float = param(15.0, help="vertical voxels within this azimuth of a "

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -335,21 +336,41 @@ def _fitted_tilt_only(
 
 
 def _fitted_class(
-    tilt_deg: NDArray[np.float64], peaks: NDArray[np.float64], cfg: ClusterConfig
+    normals: NDArray[np.float64], up: NDArray[np.float64], peaks: NDArray[np.float64],
+    cfg: ClusterConfig, below_walker: Callable[[NDArray[np.int64]], NDArray[np.bool_]],
 ) -> NDArray[np.int64]:
-    """The class of a fitted plane (or a voxel of the tilted cluster): that of the zone its
-    tilt lies in (level within ``horizontal_max_deg``, upright beyond ``vertical_min_deg``),
-    and between the zones the nearest orientation cluster's.
+    """The class of fitted planes (or of voxels of the tilted cluster) by their normals: that
+    of the zone the tilt lies in (level within ``horizontal_max_deg``, upright beyond
+    ``vertical_min_deg``); between the zones, level where the surface descends away from the
+    walker below the walker's level (``below_walker`` of their indices: the centroid a step's
+    rise below the expected ground), up to ``downhill_level_max_deg``; else the nearest
+    orientation cluster's.
 
-    Looking down a flight with the eyepiece pitched 40°, its treads fill the view and stereo
-    smears each nosing's drop into them: the voxels vote a tilted cluster (21°), but the planes
-    fitted to its points lie 15-18° from level; joining the nearest cluster made them all
-    'other' (stairs_down_5 at 6.5 s, 0.463 of its points wrong; 0.151 by zone). A real slope,
-    fitted between the zones, keeps the tilted cluster's class.
+    Looking down a flight with the eyepiece pitched 40° (or carried 1.85 m up), its treads fill
+    the view and stereo smears each nosing's drop into them: the voxels vote a tilted cluster
+    (21°) and the planes fitted to its points lie 15-18° (or 24°) from level; joining the nearest
+    cluster made them all 'other' (stairs_down_5 at 6.5 s, 0.463 / 0.255 of its points wrong).
+    From above, a flight down shows only its treads (its risers face away), and no walkway
+    slopes down 20° or more: level. A real slope rising ahead keeps the tilted cluster's class,
+    and so does a plane fitted across a flight up's treads and risers far ahead (above the
+    walker), whose tilt may lean either way (stairs_up_6 5 m ahead: a false obstacle when it
+    was taken as level).
     """
-    by_peak = _class_by_peaks(tilt_deg, peaks, cfg)
-    return np.where(tilt_deg <= cfg.horizontal_max_deg, HORIZONTAL,
-                    np.where(tilt_deg >= cfg.vertical_min_deg, VERTICAL, by_peak))
+    tilt = _angle_to_up(normals, up)
+    cls = np.where(tilt <= cfg.horizontal_max_deg, HORIZONTAL,
+                   np.where(tilt >= cfg.vertical_min_deg, VERTICAL, OTHER))
+    between = np.flatnonzero(cls == OTHER)
+    if len(between):
+        by_peak = _class_by_peaks(tilt[between], peaks, cfg)
+        # (normals face the camera; the upward one of a surface descending ahead leans forward)
+        n = normals[between]
+        upward = n * np.sign(n @ up)[:, None]
+        ahead = np.array([0.0, 0.0, 1.0]) - up[2] * up  # the body's forward (body_rotation)
+        descends = (upward @ ahead > 0) & (tilt[between] <= cfg.downhill_level_max_deg)
+        if descends.any():
+            descends[descends] = below_walker(between[descends])
+        cls[between] = np.where(descends, HORIZONTAL, by_peak)
+    return cls
 
 
 def _class_by_peaks(
@@ -746,13 +767,28 @@ def detect_planes(
             break
     upright = _upright(clusters)
     n_planes = clusters.n_planes
-    plane_cls = _fitted_class(_angle_to_up(p_n, up_vec), clusters.angle_peaks, cfg)
+    # (a surface a step below the expected ground is below the walker's level)
+    deep = expected_camera_height_m + cfg.step_rise_m[0]
+
+    def planes_below(ids: NDArray[np.int64]) -> NDArray[np.bool_]:
+        on = np.isin(point_plane, ids)
+        which = np.searchsorted(ids, point_plane[on])
+        depth = np.bincount(which, weights=-(points[on] @ up_vec.astype(np.float32)),
+                            minlength=len(ids))
+        below: NDArray[np.bool_] = depth > deep * np.maximum(
+            np.bincount(which, minlength=len(ids)), 1)
+        return below
+
+    plane_cls = _fitted_class(p_n, up_vec, clusters.angle_peaks, cfg, planes_below)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
     # (a voxel of the tilted cluster by its zone, as the planes)
-    vox_cls = np.where(clusters.cls == OTHER,
-                       _fitted_class(_angle_to_up(normals, up_vec), clusters.angle_peaks, cfg),
-                       clusters.cls).astype(np.uint8)
+    vox_cls = clusters.cls.astype(np.uint8)
+    tilted = np.flatnonzero(clusters.cls == OTHER)
+    if len(tilted):
+        vox_cls[tilted] = _fitted_class(
+            normals[tilted], up_vec, clusters.angle_peaks, cfg,
+            lambda ids: -(fits.centroids[tilted[ids]] @ up_vec) > deep)
     cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.uint8)
     order = np.argsort(fits.counts)  # larger voxels written last win
     cell_cls[fits.cell_of[order]] = vox_cls[order]
@@ -780,8 +816,9 @@ def detect_planes(
         s_abc[~ok] = abc[seg_plane[~ok]]
         s_n, s_d = plane_from_abc(s_abc)
         s_tilt = _angle_to_up(s_n, up_vec)
-        s_cls = _fitted_class(s_tilt, clusters.angle_peaks, cfg)
         below = -(mean @ up_vec)  # depth of each segment's centroid below the camera
+        s_cls = _fitted_class(s_n, up_vec, clusters.angle_peaks, cfg,
+                              lambda ids: below[ids] > deep)
         s_count = sums[:, 0].astype(np.int64)
         horiz = np.flatnonzero(s_cls == HORIZONTAL)
         if len(horiz):
