@@ -236,6 +236,7 @@ def test_a_fitted_plane_takes_the_class_of_its_tilts_zone() -> None:
 
     tilts = [2.0, 15.0, 19.5, 21.0, 40.0, 60.0, 75.0]
     peaks = np.array([1.0, 21.0, 89.0])
+
     def below(ids: NDArray[np.int64]) -> NDArray[np.bool_]:  # below the walker's level
         return np.ones(len(ids), dtype=bool)
 

@@ -541,10 +541,10 @@ def _refined_up(
                                            cfg)
     if after_step and (trimmed.sum() < cfg.up_min_plane_points
                        or _span(points[..., 2][trimmed]) < cfg.up_min_span_m):
-        # The far strip of a level a step up: no plane to refine on (step_up 1.8 m ahead: its
-        # 27 cm fitted, 0.4 -> 4.7° off; fitted untrimmed, 1.9°; the frame's error 0.012 ->
-        # 0.085). The nearest level's strip before a step up, below, is the best-measured ground
-        # there is (step_up 2 m ahead: 0.9 -> 0.5°).
+        # The far strip of a level a step up: no plane to refine on (step_up 1.8 m ahead, up
+        # 0.4° off: its 27 cm fitted, 4.7° off; fitted untrimmed, 1.9°, the frame's error
+        # 0.085; kept, 0.012). The nearest level's strip before a step up, below, is the
+        # best-measured ground there is (step_up 2 m ahead: 0.9 -> 0.5°).
         return up
     if trimmed.sum() >= cfg.up_min_plane_points:
         mask = trimmed
