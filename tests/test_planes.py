@@ -243,15 +243,17 @@ def test_a_fitted_plane_takes_the_class_of_its_tilts_zone() -> None:
     def above(ids: NDArray[np.int64]) -> NDArray[np.bool_]:
         return np.zeros(len(ids), dtype=bool)
 
-    rising = _fitted_class(np.array([leaning(t, False) for t in tilts]), up, peaks, cfg, below)
+    rotation = body_rotation(up)
+    rising = _fitted_class(np.array([leaning(t, False) for t in tilts]), rotation, peaks, cfg,
+                           below)
     assert rising.tolist() == [HORIZONTAL, HORIZONTAL, HORIZONTAL, OTHER, OTHER, VERTICAL,
                                VERTICAL]
     # (the sign of a normal does not matter: the detector's face the camera)
     descending = np.array([-leaning(t, True) for t in tilts])
-    assert _fitted_class(descending, up, peaks, cfg, below).tolist() == [
+    assert _fitted_class(descending, rotation, peaks, cfg, below).tolist() == [
         HORIZONTAL, HORIZONTAL, HORIZONTAL, HORIZONTAL, HORIZONTAL, VERTICAL, VERTICAL]
     # Above the walker's level (a plane across a far flight up's treads and risers), no.
-    assert _fitted_class(descending, up, peaks, cfg, above).tolist() == rising.tolist()
+    assert _fitted_class(descending, rotation, peaks, cfg, above).tolist() == rising.tolist()
 
 
 def test_looking_down_a_flight_pitched_40_degrees_its_treads_are_level() -> None:

@@ -37,13 +37,18 @@ _COLOURS = {
 }
 
 
+def scored_points(truth: NDArray[np.uint8], points: NDArray[np.float32]) -> NDArray[np.bool_]:
+    """(H, W) the points the measure counts: labelled level or upright, with a valid point."""
+    scored: NDArray[np.bool_] = ((truth == LABEL_HORIZONTAL) | (truth == LABEL_VERTICAL)) & (
+        np.isfinite(points).all(axis=2))
+    return scored
+
+
 def misclassification(
     predicted: NDArray[np.uint8], truth: NDArray[np.uint8], points: NDArray[np.float32]
 ) -> tuple[float, int]:
     """The seed's measure and the number of points it was taken over."""
-    scored = ((truth == LABEL_HORIZONTAL) | (truth == LABEL_VERTICAL)) & np.isfinite(
-        points
-    ).all(axis=2)
+    scored = scored_points(truth, points)
     n = int(scored.sum())
     if n == 0:
         return float("nan"), 0
@@ -174,8 +179,7 @@ def error_image(base: NDArray[np.uint8], frame: EvalFrame, labels: NDArray[np.ui
     """Where a method's labels are wrong, over the dimmed input: a level point read upright
     magenta, an upright point read level cyan, a scored point left unassigned yellow (the
     points the measure counts; the rest stays dim)."""
-    scored = ((frame.labels == LABEL_HORIZONTAL) | (frame.labels == LABEL_VERTICAL)) & (
-        np.isfinite(frame.points).all(axis=2))
+    scored = scored_points(frame.labels, frame.points)
     out = base // 3
     wrong = {
         "level read upright": scored & (frame.labels == LABEL_HORIZONTAL)
@@ -189,9 +193,11 @@ def error_image(base: NDArray[np.uint8], frame: EvalFrame, labels: NDArray[np.ui
     return out
 
 
-def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel]) -> None:
+def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel],
+                scores: dict[str, float]) -> None:
     """Write the paper's figure: input, ground truth, ransac, tensor voting, side by side; and
-    under each method, where it is wrong (:func:`error_image`) and its misclassification."""
+    under each method, where it is wrong (:func:`error_image`) and its misclassification
+    (``scores``, by method)."""
     valid = np.asarray(np.isfinite(frame.points).all(axis=2), dtype=bool)
     if frame.image is not None:
         base = np.asarray(cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
@@ -209,8 +215,8 @@ def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel]) ->
     errors: list[tuple[str, NDArray[np.uint8] | None]] = [("errors", legend), ("", None)]
     for method, model in models.items():
         panels.append((method, colour_labels(model.labels, valid)))
-        mis, _ = misclassification(model.labels, frame.labels, frame.points)
-        errors.append((f"{method}: {mis:.3f} wrong", error_image(base, frame, model.labels)))
+        errors.append((f"{method}: {scores[method]:.3f} wrong",
+                       error_image(base, frame, model.labels)))
     height, width = base.shape[:2]
     rows = []
     for row in (panels, errors):
@@ -280,7 +286,8 @@ def evaluate_frames(
             models[method] = model
         if overlay_dir is not None:
             safe = frame.name.replace("@", "_at_").replace("/", "_")
-            overlay_png(overlay_dir / f"{safe}.png", frame, models)
+            overlay_png(overlay_dir / f"{safe}.png", frame, models,
+                        {m: entry[m]["misclassification"] for m in models})
         results.append(entry)
         if progress is not None:
             progress(entry)

@@ -336,10 +336,11 @@ def _fitted_tilt_only(
 
 
 def _fitted_class(
-    normals: NDArray[np.float64], up: NDArray[np.float64], peaks: NDArray[np.float64],
+    normals: NDArray[np.float64], rotation: NDArray[np.float64], peaks: NDArray[np.float64],
     cfg: ClusterConfig, below_walker: Callable[[NDArray[np.int64]], NDArray[np.bool_]],
 ) -> NDArray[np.int64]:
-    """The class of fitted planes (or of voxels of the tilted cluster) by their normals: that
+    """The class of fitted planes (or of voxels of the tilted cluster) by their normals, in the
+    body frame ``rotation`` (:func:`body_rotation` of the up vector): that
     of the zone the tilt lies in (level within ``horizontal_max_deg``, upright beyond
     ``vertical_min_deg``); between the zones, level where the surface descends away from the
     walker below the walker's level (``below_walker`` of their indices: the centroid a step's
@@ -356,6 +357,7 @@ def _fitted_class(
     walker), whose tilt may lean either way (stairs_up_6 5 m ahead: a false obstacle when it
     was taken as level).
     """
+    up, ahead = rotation[1], rotation[2]
     tilt = _angle_to_up(normals, up)
     cls = np.where(tilt <= cfg.horizontal_max_deg, HORIZONTAL,
                    np.where(tilt >= cfg.vertical_min_deg, VERTICAL, OTHER))
@@ -365,7 +367,6 @@ def _fitted_class(
         # (normals face the camera; the upward one of a surface descending ahead leans forward)
         n = normals[between]
         upward = n * np.sign(n @ up)[:, None]
-        ahead = np.array([0.0, 0.0, 1.0]) - up[2] * up  # the body's forward (body_rotation)
         descends = (upward @ ahead > 0) & (tilt[between] <= cfg.downhill_level_max_deg)
         if descends.any():
             descends[descends] = below_walker(between[descends])
@@ -779,7 +780,8 @@ def detect_planes(
             np.bincount(which, minlength=len(ids)), 1)
         return below
 
-    plane_cls = _fitted_class(p_n, up_vec, clusters.angle_peaks, cfg, planes_below)
+    rotation = body_rotation(up_vec)
+    plane_cls = _fitted_class(p_n, rotation, clusters.angle_peaks, cfg, planes_below)
 
     # ---- classes: of the assigned plane, else of the pixel's voxel, else of its cell
     # (a voxel of the tilted cluster by its zone, as the planes)
@@ -787,7 +789,7 @@ def detect_planes(
     tilted = np.flatnonzero(clusters.cls == OTHER)
     if len(tilted):
         vox_cls[tilted] = _fitted_class(
-            normals[tilted], up_vec, clusters.angle_peaks, cfg,
+            normals[tilted], rotation, clusters.angle_peaks, cfg,
             lambda ids: -(fits.centroids[tilted[ids]] @ up_vec) > deep)
     cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.uint8)
     order = np.argsort(fits.counts)  # larger voxels written last win
@@ -804,7 +806,6 @@ def detect_planes(
     # ---- connected segments and their geometry
     seg_img, seg_plane = _kernels.label_segments(point_plane, cfg.min_plane_points)
     n_seg = len(seg_plane)
-    rotation = body_rotation(up_vec)
     planes: list[Plane] = []
     ground_id, cam_height = -1, float("nan")
     if n_seg:
@@ -817,7 +818,7 @@ def detect_planes(
         s_n, s_d = plane_from_abc(s_abc)
         s_tilt = _angle_to_up(s_n, up_vec)
         below = -(mean @ up_vec)  # depth of each segment's centroid below the camera
-        s_cls = _fitted_class(s_n, up_vec, clusters.angle_peaks, cfg,
+        s_cls = _fitted_class(s_n, rotation, clusters.angle_peaks, cfg,
                               lambda ids: below[ids] > deep)
         s_count = sums[:, 0].astype(np.int64)
         horiz = np.flatnonzero(s_cls == HORIZONTAL)
