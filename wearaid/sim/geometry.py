@@ -165,10 +165,11 @@ def to_local(
     pivot_xz: tuple[float, float], yaw_rad: float, x: NDArray[np.float32], z: NDArray[np.float32]
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """World (x, z) to an object's frame yawed by ``yaw_rad`` (positive right) about a pivot."""
-    dx, dz = x - pivot_xz[0], z - pivot_xz[1]
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    px, pz = np.float32(pivot_xz[0]), np.float32(pivot_xz[1])
+    dx, dz = x - px, z - pz
+    c, s = np.float32(math.cos(yaw_rad)), np.float32(math.sin(yaw_rad))
     # the object's +z is (sin, cos) and its +x is (cos, -sin) in the world
-    return (pivot_xz[0] + dx * c - dz * s, pivot_xz[1] + dx * s + dz * c)
+    return (px + dx * c - dz * s, pz + dx * s + dz * c)
 
 
 def _to_world(

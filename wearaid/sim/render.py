@@ -330,7 +330,8 @@ class Renderer:
         sx, sy, sz = (float(c) for c in self.sun)
         for shade in self.scenario.shadows:
             if isinstance(shade, CanopyShade):
-                s = (shade.height_m - py) / np.float32(sy)
+                s = (np.float32(shade.height_m) - py) / np.float32(sy)
+                s = s.astype(np.float32, copy=False)  # (numpy's stubs widen it)
                 qx, qz = px + s * np.float32(sx), pz + s * np.float32(sz)
                 dist = np.hypot(qx - shade.at[0], qz - shade.at[1])
                 rim = _CROWN_RIM_FRACTION * shade.radius_m
