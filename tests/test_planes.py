@@ -26,6 +26,8 @@ from wearaid.planes.detector import (
     _angle_peaks,
     _angle_to_up,
     _fitted_tilt_only,
+    _ground_noise,
+    _Segments,
     detect_planes,
 )
 from wearaid.planes.geometry import body_rotation
@@ -268,6 +270,70 @@ def test_looking_down_a_flight_pitched_40_degrees_its_treads_are_level() -> None
     assert wrong < 0.2
     level = frame.labels == LABEL_HORIZONTAL
     assert np.mean(model.labels[level] == LABEL_OTHER) < 0.15
+
+
+def _upright_segments(heights: list[NDArray[np.float64]], cls: list[int]) -> tuple[
+    NDArray[np.float32], _Segments, NDArray[np.float64]
+]:
+    """A cloud of one row of segments per given heights (above a ground 1.6 m below a level
+    camera, 3 m ahead), each a segment of class ``cls``; segment 0 is the ground."""
+    camera_height = 1.6
+    n = max(len(h) for h in heights)
+    points = np.full((len(heights), n, 3), np.nan, dtype=np.float32)
+    seg_img = np.full((len(heights), n), -1, dtype=np.int32)
+    planes = []
+    for i, (h, c) in enumerate(zip(heights, cls, strict=True)):
+        points[i, : len(h)] = np.stack([np.linspace(-1, 1, len(h)), camera_height - h,
+                                        np.full(len(h), 3.0)], axis=1)
+        seg_img[i, : len(h)] = i
+        planes.append(Plane(id=i, normal=np.zeros(3), offset=0.0, cls=c, n_points=len(h),
+                            centroid_body=np.zeros(3), extent_min_body=np.zeros(3),
+                            extent_max_body=np.zeros(3), area_m2=0.0, height_m=0.0,
+                            tilt_deg=90.0 if c == VERTICAL else 0.0))
+    segs = _Segments(seg_img, np.arange(len(heights)), planes, 0, camera_height)
+    return points, segs, np.array([0.0, -1.0, 0.0])
+
+
+def test_an_upright_segment_straddling_the_ground_is_its_noise() -> None:
+    """Far, dark ground: depth noise along the rays scatters its points above and below its
+    level, and an upright plane may gather some. A face rising from the ground lies above it, a
+    riser down below it; only the straddling segment rejoins the ground."""
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, 0.01, 400)
+    heights = [
+        rng.normal(0.0, 0.01, 400),  # the ground
+        rng.normal(0.0, 0.08, 400),  # upright noise on the ground: straddles it
+        np.linspace(0.0, 0.15, 400) + noise,  # a 15 cm riser up
+        np.linspace(-0.18, 0.0, 400) + noise,  # a riser down (seen from below the curb)
+        np.linspace(0.0, 2.0, 400) + noise,  # a pole
+        np.linspace(-0.12, 0.12, 400),  # a straddling level segment (a slope): not upright
+    ]
+    cls = [HORIZONTAL, VERTICAL, VERTICAL, VERTICAL, VERTICAL, HORIZONTAL]
+    points, segs, up = _upright_segments(heights, cls)
+    cfg = CONFIG.planes.clustering
+    flagged = _ground_noise(points, segs, up, cfg)
+    assert flagged[1, :400].all()
+    assert not flagged[[0, 2, 3, 4, 5]].any()
+    # A segment off the ground's level by more than the median bound is not its noise.
+    points_off, segs_off, _ = _upright_segments([heights[0], heights[1] + 0.12], cls[:2])
+    assert not _ground_noise(points_off, segs_off, up, cfg).any()
+    off = dataclasses.replace(cfg, ground_straddle_m=0.0)
+    assert not _ground_noise(points, segs, up, off).any()
+
+
+def test_far_ground_pitched_20_degrees_is_not_read_upright() -> None:
+    """The eyepiece pitched 20° (looking ahead) at curb_down 5.2 s: most of the view is far,
+    dark asphalt, whose noisy depth upright planes gathered (measured: 0.10 of the level points
+    beyond 2.5 m read upright, the frame's error 0.125; with the straddle rule 0.060, 0.090)."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    config = dataclasses.replace(CONFIG, sim=dataclasses.replace(CONFIG.sim, pitch_deg=20.0))
+    frame = next(scenario_frames(["curb_down"], config, [5.2], seed=0))
+    model, _ = run_method(frame, config, "tensor_voting")
+    wrong, _ = misclassification(model.labels, frame.labels, frame.points)
+    assert wrong < 0.1
+    far_level = (frame.labels == LABEL_HORIZONTAL) & (frame.points[..., 2] > 2.5)
+    assert np.mean(model.labels[far_level] == LABEL_VERTICAL) < 0.08
 
 
 def _fits_at_angles(angle_weight: list[tuple[float, int]]) -> VoxelFits:

@@ -138,6 +138,14 @@ class ClusterConfig:
     )
     max_offset_peaks: int = param(24, help="strongest offset-vote peaks examined per "
                                   "orientation cluster", min=1, max=1000)
+    ground_straddle_m: float = param(
+        0.04, help="an upright segment reaching this far both below and above the ground's "
+        "level (and its median near it: ground_straddle_median_m) is the ground's stereo "
+        "noise, not a face, and rejoins the ground (0: off)", unit="m", min=0.0, max=0.5)
+    ground_straddle_median_m: float = param(
+        0.08, help="the median height of such a segment is within this of the ground's level "
+        "(stereo noise 4-5 m away scatters a far ground's median by as much)", unit="m",
+        min=0.0, max=0.5)
     min_plane_points: int = param(60, help="a plane or segment needs this many points",
                                   min=3, max=100000)
     point_inlier_m: float = param(0.03, help="a point joins a nearby plane within this "

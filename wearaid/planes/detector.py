@@ -222,8 +222,9 @@ def _azimuth_peaks(
 
 
 def _axis_diff(a: NDArray[np.float64] | float, b: float) -> NDArray[np.float64]:
-    d = np.abs(np.asarray(a) - b) % 180.0
-    return np.minimum(d, 180.0 - d)
+    d = np.abs(np.asarray(a, dtype=np.float64) - b) % 180.0
+    out: NDArray[np.float64] = np.minimum(d, 180.0 - d)
+    return out
 
 
 # ----------------------------------------------------------------------------- clustering
@@ -257,8 +258,9 @@ def _angle_histogram(
     # Reflect at 0 and 90 degrees: the angle of an axis folds there.
     pad = len(taps) // 2
     padded = np.concatenate([hist[pad:0:-1], hist, hist[-2 : -pad - 2 : -1]])
-    smooth: NDArray[np.float64] = np.convolve(padded, kernel, mode="same")[pad : pad + n_bins]
-    centres: NDArray[np.float64] = (np.arange(n_bins) + 0.5) * 90.0 / n_bins
+    smooth = np.asarray(np.convolve(padded, kernel, mode="same")[pad : pad + n_bins],
+                        dtype=np.float64)
+    centres = np.asarray((np.arange(n_bins) + 0.5) * 90.0 / n_bins, dtype=np.float64)
     return centres, smooth
 
 
@@ -679,6 +681,93 @@ def _assign(
     return point_plane, abc, sums[:, 0].astype(np.int64)
 
 
+@dataclass(frozen=True)
+class _Segments:
+    """The connected segments of a point-to-plane assignment and their geometry."""
+
+    seg_img: NDArray[np.int32]  # (H, W) segment of each pixel, -1 none
+    seg_plane: NDArray[np.int64]  # (S,) the plane each segment is part of
+    planes: list[Plane]
+    ground_id: int
+    camera_height_m: float
+
+
+def _segments(
+    points: NDArray[np.float32], point_plane: NDArray[np.int32], p_n: NDArray[np.float64],
+    abc: NDArray[np.float64], upright: NDArray[np.bool_], up: NDArray[np.float64],
+    rotation: NDArray[np.float64], clusters: _VoxelClusters, cfg: ClusterConfig, fx: float,
+    deep: float, expected_camera_height_m: float,
+) -> _Segments:
+    """Split the planes into connected image segments, refit each, class it, and find the
+    ground: the horizontal segment nearest the expected camera height, weighting size."""
+    seg_img, seg_plane = _kernels.label_segments(point_plane, cfg.min_plane_points)
+    n_seg = len(seg_plane)
+    planes: list[Plane] = []
+    ground_id, cam_height = -1, float("nan")
+    if not n_seg:
+        return _Segments(seg_img, seg_plane, planes, ground_id, cam_height)
+    sums, mins, maxs, area, mean = _kernels.segment_stats(
+        points, seg_img, n_seg, rotation, 0.0, fx, np.ascontiguousarray(p_n[seg_plane])
+    )
+    s_abc, ok = _solve(sums, upright[seg_plane], up, cfg)
+    s_abc[~ok] = abc[seg_plane[~ok]]
+    s_n, s_d = plane_from_abc(s_abc)
+    s_tilt = _angle_to_up(s_n, up)
+    below = -(mean @ up)  # depth of each segment's centroid below the camera
+    s_cls = _fitted_class(s_n, rotation, clusters.angle_peaks, cfg, lambda ids: below[ids] > deep)
+    s_count = sums[:, 0].astype(np.int64)
+    horiz = np.flatnonzero(s_cls == HORIZONTAL)
+    if len(horiz):
+        score = np.abs(below[horiz] - expected_camera_height_m) - 0.05 * np.log(s_count[horiz])
+        ground_id = int(horiz[np.argmin(score)])
+        cam_height = float(below[ground_id])
+    ref_height = cam_height if np.isfinite(cam_height) else expected_camera_height_m
+    mins[:, 1] += ref_height
+    maxs[:, 1] += ref_height
+    centroid_body = to_body(mean, rotation, ref_height)
+    for i in range(n_seg):
+        planes.append(Plane(
+            id=i, normal=s_n[i], offset=float(s_d[i]), cls=int(s_cls[i]),
+            n_points=int(s_count[i]), centroid_body=centroid_body[i],
+            extent_min_body=mins[i], extent_max_body=maxs[i], area_m2=float(area[i]),
+            height_m=float(centroid_body[i, 1]), tilt_deg=float(s_tilt[i]),
+        ))
+    return _Segments(seg_img, seg_plane, planes, ground_id, cam_height)
+
+
+def _ground_noise(
+    points: NDArray[np.float32], segs: _Segments, up: NDArray[np.float64], cfg: ClusterConfig,
+) -> NDArray[np.bool_]:
+    """(H, W) the pixels of upright segments that are the ground's own noise.
+
+    A face that rises from the ground lies above the ground's level, a riser down below it; a
+    segment reaching ``ground_straddle_m`` both below and above it, with its median height
+    within ``ground_straddle_median_m`` of it, is neither: stereo noise on a far, dark ground
+    (its depth error along the ray) gathered by an upright plane. (Pitched 20°, where the far
+    ground is most of the view, such segments were half the error.)
+    """
+    out = np.zeros(segs.seg_img.shape, dtype=bool)
+    if cfg.ground_straddle_m <= 0 or segs.ground_id < 0:
+        return out
+    upright = np.array([p.cls == VERTICAL for p in segs.planes] + [False])
+    sel = upright[segs.seg_img]  # (a pixel of no segment, -1, reads the last entry: False)
+    if not sel.any():
+        return out
+    sid = segs.seg_img[sel]
+    height = segs.camera_height_m + points[sel] @ up.astype(np.float32)
+    order = np.argsort(sid, kind="stable")
+    ids, starts = np.unique(sid[order], return_index=True)
+    noise = []
+    for i, group in zip(ids, np.split(height[order], starts[1:]), strict=True):
+        lo, mid, hi = np.percentile(group, [5.0, 50.0, 95.0])
+        if (lo < -cfg.ground_straddle_m and hi > cfg.ground_straddle_m
+                and abs(mid) < cfg.ground_straddle_median_m):
+            noise.append(i)
+    if noise:
+        out = np.isin(segs.seg_img, noise)
+    return out
+
+
 def detect_planes(
     points: NDArray[np.float32],
     config: PlanesConfig,
@@ -803,53 +892,21 @@ def detect_planes(
         labels = np.where(point_plane >= 0, plane_cls.astype(np.uint8)[point_plane], labels)
     labels[~valid_points(points)] = LABEL_NONE
 
-    # ---- connected segments and their geometry
-    seg_img, seg_plane = _kernels.label_segments(point_plane, cfg.min_plane_points)
-    n_seg = len(seg_plane)
-    planes: list[Plane] = []
-    ground_id, cam_height = -1, float("nan")
-    if n_seg:
-        seg_normals_guess = p_n[seg_plane]
-        sums, mins, maxs, area, mean = _kernels.segment_stats(
-            points, seg_img, n_seg, rotation, 0.0, fx, np.ascontiguousarray(seg_normals_guess)
-        )
-        s_abc, ok = _solve(sums, upright[seg_plane], up_vec, cfg)
-        s_abc[~ok] = abc[seg_plane[~ok]]
-        s_n, s_d = plane_from_abc(s_abc)
-        s_tilt = _angle_to_up(s_n, up_vec)
-        below = -(mean @ up_vec)  # depth of each segment's centroid below the camera
-        s_cls = _fitted_class(s_n, rotation, clusters.angle_peaks, cfg,
-                              lambda ids: below[ids] > deep)
-        s_count = sums[:, 0].astype(np.int64)
-        horiz = np.flatnonzero(s_cls == HORIZONTAL)
-        if len(horiz):
-            # Ground: the horizontal segment nearest the expected camera height, weighting size.
-            score = np.abs(below[horiz] - expected_camera_height_m) - 0.05 * np.log(
-                s_count[horiz]
-            )
-            ground_id = int(horiz[np.argmin(score)])
-            cam_height = float(below[ground_id])
+    # ---- connected segments and their geometry; an upright segment that is the ground's own
+    # noise rejoins the ground, and the segments are made again
+    segs = _segments(points, point_plane, p_n, abc, upright, up_vec, rotation, clusters, cfg, fx,
+                     deep, expected_camera_height_m)
+    noise = _ground_noise(points, segs, up_vec, cfg)
+    if noise.any():
+        point_plane = np.where(noise, np.int32(segs.seg_plane[segs.ground_id]), point_plane)
+        labels = np.where(noise, np.uint8(HORIZONTAL), labels)
+        segs = _segments(points, point_plane, p_n, abc, upright, up_vec, rotation, clusters, cfg,
+                         fx, deep, expected_camera_height_m)
+    seg_img, planes = segs.seg_img, segs.planes
+    ground_id, cam_height = segs.ground_id, segs.camera_height_m
+    if planes:
         ref_height = cam_height if np.isfinite(cam_height) else expected_camera_height_m
-        mins[:, 1] += ref_height
-        maxs[:, 1] += ref_height
-        centroid_body = to_body(mean, rotation, ref_height)
-        for i in range(n_seg):
-            planes.append(
-                Plane(
-                    id=i,
-                    normal=s_n[i],
-                    offset=float(s_d[i]),
-                    cls=int(s_cls[i]),
-                    n_points=int(s_count[i]),
-                    centroid_body=centroid_body[i],
-                    extent_min_body=mins[i],
-                    extent_max_body=maxs[i],
-                    area_m2=float(area[i]),
-                    height_m=float(centroid_body[i, 1]),
-                    tilt_deg=float(s_tilt[i]),
-                )
-            )
-        labels = render_risers(points, seg_img, planes, seg_plane, labels, rotation,
+        labels = render_risers(points, seg_img, planes, segs.seg_plane, labels, rotation,
                                ref_height, config.risers)
         fy = float(K[1, 1]) if K is not None else fx
         labels = plateau_risers(points, seg_img, planes, labels, rotation, fy, config.risers)
