@@ -315,6 +315,32 @@ def test_a_flights_count_is_the_best_supported_and_not_a_partial_one() -> None:
             assert [h.steps for h in out] == [4], (i, z)
 
 
+def test_a_counted_flight_reports_its_count_of_risers_as_its_height() -> None:
+    """Five 13 cm steps down, seen in turn as the whole flight and as its first step alone (the
+    rest unresolved): the flight's height is its risers', not the mix of its sightings'."""
+    cfg = TrackingConfig()
+    state = TrackerState()
+    out: list[Hazard] = []
+    for i in range(20):  # 1 m/s at 15 fps, from 3 m
+        z = 3.0 - i / 15
+        if i % 2:
+            ob = Observation(HazardType.STEP_DOWN, 0.0, z, -0.13, 2.0, 0.8)
+        else:
+            ob = Observation(HazardType.STAIRS_DOWN, 0.0, z, -0.65 + 0.1 * (i % 4 == 0), 2.0,
+                             0.8, steps=5, riser_m=0.13, tread_m=0.35, count_complete=True)
+        state, out = update_tracks(state, [ob], i / 15, cfg)
+    assert [h.type for h in out] == [HazardType.STAIRS_DOWN]
+    assert out[0].steps == 5
+    assert out[0].height_m == pytest.approx(-0.65, abs=0.01)
+    # A step is reported at its own height.
+    state = TrackerState()
+    for i in range(4):
+        ob = Observation(HazardType.STEP_DOWN, 0.0, 2.0 - i / 15, -0.13, 2.0, 0.8)
+        state, out = update_tracks(state, [ob], i / 15, cfg)
+    assert [h.type for h in out] == [HazardType.STEP_DOWN]
+    assert out[0].height_m == pytest.approx(-0.13)
+
+
 def test_a_jump_to_the_next_tread_moves_a_track_not_its_velocity() -> None:
     """Walking up to a flight at 1 m/s, its nearest edge seen twice one tread (0.3 m) further in
     one frame: faster than anything moves, so the track keeps approaching when it coasts

@@ -340,11 +340,18 @@ def _commonest(counts: tuple[int, ...]) -> int | None:
 def _report(track: Track) -> Hazard:
     kind = track.type
     stairs = kind in (HazardType.STAIRS_UP, HazardType.STAIRS_DOWN)
+    height = track.height_m
+    if stairs and track.steps and track.riser_m:
+        # A counted flight rises (or falls) by its count of risers. Its sightings' heights mix
+        # the flight's first step seen alone (a step's sighting of the same track) and chains
+        # broken at a smeared tread: stairs_down_5 (5 x 13 cm) was reported at -0.27 m.
+        sign = -1.0 if kind is HazardType.STAIRS_DOWN else 1.0
+        height = sign * track.steps * track.riser_m
     return Hazard(
         type=kind,
         distance_m=math.hypot(track.x_m, track.z_m),
         bearing_deg=float(bearing_deg(track.x_m, track.z_m)),
-        height_m=track.height_m,
+        height_m=height,
         extent_m=track.extent_m,
         confidence=track.confidence,
         track_id=track.id,
