@@ -272,51 +272,67 @@ def test_looking_down_a_flight_pitched_40_degrees_its_treads_are_level() -> None
     assert np.mean(model.labels[level] == LABEL_OTHER) < 0.15
 
 
-def _upright_segments(heights: list[NDArray[np.float64]], cls: list[int]) -> tuple[
+def _segment_scene(faces: list[tuple[NDArray[np.float64], int, float]]) -> tuple[
     NDArray[np.float32], _Segments, NDArray[np.float64]
 ]:
-    """A cloud of one row of segments per given heights (above a ground 1.6 m below a level
-    camera, 3 m ahead), each a segment of class ``cls``; segment 0 is the ground."""
+    """Segments over a ground 1.6 m below a level camera, 3 m ahead. Each face (200 heights
+    above the ground, class, height of the level under it) is a 10 x 20 px block side by side
+    on rows 0-9, with that level on rows 10-19 under it: the ground (segment 0) when 0, else a
+    level of its own."""
     camera_height = 1.6
-    n = max(len(h) for h in heights)
-    points = np.full((len(heights), n, 3), np.nan, dtype=np.float32)
-    seg_img = np.full((len(heights), n), -1, dtype=np.int32)
-    planes = []
-    for i, (h, c) in enumerate(zip(heights, cls, strict=True)):
-        points[i, : len(h)] = np.stack([np.linspace(-1, 1, len(h)), camera_height - h,
-                                        np.full(len(h), 3.0)], axis=1)
-        seg_img[i, : len(h)] = i
-        planes.append(Plane(id=i, normal=np.zeros(3), offset=0.0, cls=c, n_points=len(h),
-                            centroid_body=np.zeros(3), extent_min_body=np.zeros(3),
-                            extent_max_body=np.zeros(3), area_m2=0.0, height_m=0.0,
-                            tilt_deg=90.0 if c == VERTICAL else 0.0))
-    segs = _Segments(seg_img, np.arange(len(heights)), planes, 0, camera_height)
+    width = 20 * len(faces)
+    points = np.full((20, width, 3), np.nan, dtype=np.float32)
+    seg_img = np.full((20, width), -1, dtype=np.int32)
+    planes: list[Plane] = []
+
+    def add(rows: slice, cols: slice, heights: NDArray[np.float64], cls: int, at: float) -> int:
+        if at == 0.0 and cls == HORIZONTAL and planes:
+            sid = 0
+        else:
+            sid = len(planes)
+            planes.append(Plane(id=sid, normal=np.zeros(3), offset=0.0, cls=cls, n_points=0,
+                                centroid_body=np.zeros(3), extent_min_body=np.zeros(3),
+                                extent_max_body=np.zeros(3), area_m2=0.0, height_m=at,
+                                tilt_deg=90.0 if cls == VERTICAL else 0.0))
+        block = points[rows, cols]
+        x = np.linspace(-1.0, 1.0, block.shape[1])[None, :] + np.zeros(block.shape[:2])
+        block[...] = np.stack([x, camera_height - heights.reshape(block.shape[:2]),
+                               np.full(block.shape[:2], 3.0)], axis=2)
+        seg_img[rows, cols] = sid
+        return sid
+
+    add(slice(10, 20), slice(0, 20), np.zeros(200), HORIZONTAL, 0.0)  # segment 0: the ground
+    for j, (heights, cls, under) in enumerate(faces):
+        cols = slice(20 * j, 20 * j + 20)
+        add(slice(0, 10), cols, heights, cls, float(np.median(heights)))
+        add(slice(10, 20), cols, np.full(200, under), HORIZONTAL, under)
+    segs = _Segments(seg_img, np.arange(len(planes)), planes, 0, camera_height)
     return points, segs, np.array([0.0, -1.0, 0.0])
 
 
 def test_an_upright_segment_straddling_the_ground_is_its_noise() -> None:
     """Far, dark ground: depth noise along the rays scatters its points above and below its
     level, and an upright plane may gather some. A face rising from the ground lies above it, a
-    riser down below it; only the straddling segment rejoins the ground."""
+    riser down below it, and the top of a face falling from the ground's level to a lower one
+    beyond it has that level, not the ground, under it in the image: only the noise rejoins
+    the ground."""
     rng = np.random.default_rng(3)
-    noise = rng.normal(0.0, 0.01, 400)
-    heights = [
-        rng.normal(0.0, 0.01, 400),  # the ground
-        rng.normal(0.0, 0.08, 400),  # upright noise on the ground: straddles it
-        np.linspace(0.0, 0.15, 400) + noise,  # a 15 cm riser up
-        np.linspace(-0.18, 0.0, 400) + noise,  # a riser down (seen from below the curb)
-        np.linspace(0.0, 2.0, 400) + noise,  # a pole
-        np.linspace(-0.12, 0.12, 400),  # a straddling level segment (a slope): not upright
+    noise = rng.normal(0.0, 0.01, 200)
+    straddling = rng.normal(0.0, 0.08, 200)
+    faces = [
+        (straddling, VERTICAL, 0.0),  # upright noise on the ground: straddles it
+        (np.linspace(0.0, 0.15, 200) + noise, VERTICAL, 0.0),  # a 15 cm riser up
+        (np.linspace(-0.18, 0.0, 200) + noise, VERTICAL, 0.0),  # a riser down
+        (np.linspace(0.0, 2.0, 200) + noise, VERTICAL, 0.0),  # a pole
+        (np.linspace(-0.12, 0.12, 200), HORIZONTAL, 0.0),  # a straddling level (not upright)
+        (straddling, VERTICAL, -0.6),  # a sunken square's far wall, its landing under it
+        (straddling + 0.12, VERTICAL, 0.0),  # off the ground's level by more than the bound
     ]
-    cls = [HORIZONTAL, VERTICAL, VERTICAL, VERTICAL, VERTICAL, HORIZONTAL]
-    points, segs, up = _upright_segments(heights, cls)
+    points, segs, up = _segment_scene(faces)
     cfg = CONFIG.planes.clustering
     flagged = _ground_noise(points, segs, up, cfg)
-    assert flagged[1, :400].all()
-    assert not flagged[[0, 2, 3, 4, 5]].any()
-    # A segment off the ground's level by more than the median bound is not its noise.
-    points_off, segs_off, _ = _upright_segments([heights[0], heights[1] + 0.12], cls[:2])
-    assert not _ground_noise(points_off, segs_off, up, cfg).any()
+    assert flagged[:10, :20].all()
+    assert flagged.sum() == 200
     off = dataclasses.replace(cfg, ground_straddle_m=0.0)
     assert not _ground_noise(points, segs, up, off).any()
 
@@ -334,6 +350,20 @@ def test_far_ground_pitched_20_degrees_is_not_read_upright() -> None:
     assert wrong < 0.1
     far_level = (frame.labels == LABEL_HORIZONTAL) & (frame.points[..., 2] > 2.5)
     assert np.mean(model.labels[far_level] == LABEL_VERTICAL) < 0.08
+
+
+def test_a_sunken_squares_far_wall_is_not_ground_noise() -> None:
+    """stairs_down_5 at 5.75 s: over the flight, the far wall of the square it leads into rises
+    to the ground's level 4.2 m away, and its noisy top straddles that level; the landing under
+    it in the image keeps it a face (measured: 0.025 wrong; taken as the ground's noise, 0.077)."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    frame = next(scenario_frames(["stairs_down_5"], CONFIG, [5.75], seed=0))
+    model, _ = run_method(frame, CONFIG, "tensor_voting")
+    wrong, _ = misclassification(model.labels, frame.labels, frame.points)
+    assert wrong < 0.04
+    far_wall = (frame.labels == LABEL_VERTICAL) & (frame.points[..., 2] > 3.8)
+    assert np.mean(model.labels[far_wall] == LABEL_VERTICAL) > 0.7
 
 
 def _fits_at_angles(angle_weight: list[tuple[float, int]]) -> VoxelFits:

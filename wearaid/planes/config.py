@@ -140,8 +140,9 @@ class ClusterConfig:
                                   "orientation cluster", min=1, max=1000)
     ground_straddle_m: float = param(
         0.04, help="an upright segment reaching this far both below and above the ground's "
-        "level (and its median near it: ground_straddle_median_m) is the ground's stereo "
-        "noise, not a face, and rejoins the ground (0: off)", unit="m", min=0.0, max=0.5)
+        "level (its median near it: ground_straddle_median_m), with a level at the ground's "
+        "height under it in the image, is the ground's stereo noise, not a face, and rejoins "
+        "the ground (0: off)", unit="m", min=0.0, max=0.5)
     ground_straddle_median_m: float = param(
         0.08, help="the median height of such a segment is within this of the ground's level "
         "(stereo noise 4-5 m away scatters a far ground's median by as much)", unit="m",

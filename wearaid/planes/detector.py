@@ -743,8 +743,11 @@ def _ground_noise(
     A face that rises from the ground lies above the ground's level, a riser down below it; a
     segment reaching ``ground_straddle_m`` both below and above it, with its median height
     within ``ground_straddle_median_m`` of it, is neither: stereo noise on a far, dark ground
-    (its depth error along the ray) gathered by an upright plane. (Pitched 20°, where the far
-    ground is most of the view, such segments were half the error.)
+    (its depth error along the ray) gathered by an upright plane (pitched 20°, where the far
+    ground is most of the view, the commonest error). But so, 4 m away, looks the top of a face
+    that falls from the ground's level to a lower one beyond it (a sunken square's far wall
+    seen over the flight into it): the noise has the ground on its near side too, in the image
+    just below it, where the face has the lower level.
     """
     out = np.zeros(segs.seg_img.shape, dtype=bool)
     if cfg.ground_straddle_m <= 0 or segs.ground_id < 0:
@@ -757,15 +760,40 @@ def _ground_noise(
     height = segs.camera_height_m + points[sel] @ up.astype(np.float32)
     order = np.argsort(sid, kind="stable")
     ids, starts = np.unique(sid[order], return_index=True)
+    # level segments: at the ground's own height (the ground, and any piece of it cut off)?
+    level = np.array([p.cls == HORIZONTAL for p in segs.planes] + [False])
+    on_ground = level & np.array([abs(p.height_m) <= cfg.ground_straddle_median_m
+                                  for p in segs.planes] + [False])
     noise = []
     for i, group in zip(ids, np.split(height[order], starts[1:]), strict=True):
         lo, mid, hi = np.percentile(group, [5.0, 50.0, 95.0])
         if (lo < -cfg.ground_straddle_m and hi > cfg.ground_straddle_m
-                and abs(mid) < cfg.ground_straddle_median_m):
+                and abs(mid) < cfg.ground_straddle_median_m
+                and _ground_below(segs.seg_img, int(i), level, on_ground)):
             noise.append(i)
     if noise:
         out = np.isin(segs.seg_img, noise)
     return out
+
+
+def _ground_below(seg_img: NDArray[np.int32], seg: int, level: NDArray[np.bool_],
+                  on_ground: NDArray[np.bool_]) -> bool:
+    """Whether, below segment ``seg`` in the image (nearer), the first level segment in most of
+    its columns is at the ground's level, looking down a tenth of the image. ``level`` and
+    ``on_ground`` are indexed by segment (-1, no segment, reads their last entry: False)."""
+    rows, cols = np.nonzero(seg_img == seg)
+    height, width = seg_img.shape
+    bottom = np.full(width, -1, dtype=np.int64)
+    np.maximum.at(bottom, cols, rows)
+    cs = np.flatnonzero(bottom >= 0)
+    r = bottom[cs][:, None] + np.arange(1, max(4, height // 10) + 1)[None, :]
+    window = np.where(r < height, seg_img[np.minimum(r, height - 1), cs[:, None]], -1)
+    found = level[window]
+    has = found.any(axis=1)
+    if not has.any():
+        return False
+    first = window[np.flatnonzero(has), np.argmax(found[has], axis=1)]
+    return bool(np.mean(on_ground[first]) >= 0.5)
 
 
 def detect_planes(
