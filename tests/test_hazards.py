@@ -316,8 +316,9 @@ def test_a_flights_count_is_the_best_supported_and_not_a_partial_one() -> None:
 
 
 def test_a_counted_flight_reports_its_count_of_risers_as_its_height() -> None:
-    """Five 13 cm steps down, seen in turn as the whole flight and as its first step alone (the
-    rest unresolved): the flight's height is its risers', not the mix of its sightings'."""
+    """Five 13 cm steps down, seen in turn as the whole flight (its riser measured 11 or 15 cm)
+    and as its first step alone (the rest unresolved): the flight's riser is tracked, and its
+    height is its risers', not the mix of its sightings' heights."""
     cfg = TrackingConfig()
     state = TrackerState()
     out: list[Hazard] = []
@@ -326,12 +327,14 @@ def test_a_counted_flight_reports_its_count_of_risers_as_its_height() -> None:
         if i % 2:
             ob = Observation(HazardType.STEP_DOWN, 0.0, z, -0.13, 2.0, 0.8)
         else:
+            riser = 0.15 if i % 4 else 0.11
             ob = Observation(HazardType.STAIRS_DOWN, 0.0, z, -0.65 + 0.1 * (i % 4 == 0), 2.0,
-                             0.8, steps=5, riser_m=0.13, tread_m=0.35, count_complete=True)
+                             0.8, steps=5, riser_m=riser, tread_m=0.35, count_complete=True)
         state, out = update_tracks(state, [ob], i / 15, cfg)
     assert [h.type for h in out] == [HazardType.STAIRS_DOWN]
     assert out[0].steps == 5
-    assert out[0].height_m == pytest.approx(-0.65, abs=0.01)
+    assert out[0].riser_m == pytest.approx(0.13, abs=0.012)
+    assert out[0].height_m == pytest.approx(-5 * out[0].riser_m)
     # A step is reported at its own height.
     state = TrackerState()
     for i in range(4):

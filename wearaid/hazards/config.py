@@ -146,8 +146,8 @@ class TrackingConfig:
                               "merge levels now and then", min=1, max=1000)
     hold_s: float = param(1.2, help="a track unseen this long is dropped (it coasts until then)",
                           unit="s", min=0.0, max=30.0)
-    position_gain: float = param(0.5, help="weight of a new detection's position", min=0.01,
-                                 max=1.0)
+    position_gain: float = param(0.5, help="weight of a new detection's position (and of its "
+                                 "height and a flight's riser)", min=0.01, max=1.0)
     velocity_gain: float = param(0.2, help="weight of a new velocity estimate", min=0.0,
                                  max=1.0)
     max_speed_mps: float = param(2.5, help="fastest a hazard may seem to move (walker's pace "

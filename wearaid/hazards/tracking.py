@@ -280,10 +280,18 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         extent_m=max(track.extent_m * 0.9, ob.extent_m),
         confidence=min(1.0, track.confidence + 0.3 * ob.confidence),
         last_seen_s=t_s, hit_frames=hits, types=(*track.types[-19:], ob.type),
-        riser_m=ob.riser_m if ob.riser_m is not None else track.riser_m,
+        riser_m=_smoothed(track.riser_m, ob.riser_m, g),
         tread_m=ob.tread_m if ob.tread_m is not None else track.tread_m, confirmed=confirmed,
         step_counts=counts, peak_height_m=max(track.peak_height_m, ob.height_m),
     )
+
+
+def _smoothed(old: float | None, new: float | None, gain: float) -> float | None:
+    """A tracked measure moved toward a new sighting by ``gain`` (the sighting when the track
+    had none; the track's when the sighting has none)."""
+    if new is None:
+        return old
+    return new if old is None else old + gain * (new - old)
 
 
 def _flight_up(track: Track) -> bool:
