@@ -752,27 +752,44 @@ def _ground_noise(
     out = np.zeros(segs.seg_img.shape, dtype=bool)
     if cfg.ground_straddle_m <= 0 or segs.ground_id < 0:
         return out
-    upright = np.array([p.cls == VERTICAL for p in segs.planes] + [False])
-    sel = upright[segs.seg_img]  # (a pixel of no segment, -1, reads the last entry: False)
-    if not sel.any():
+    # Only upright segments whose lowest and highest points straddle the ground can (their
+    # extents' heights are above the ground: the segments' reference is the ground found).
+    reach = cfg.ground_straddle_m
+    candidates = [p.id for p in segs.planes if p.cls == VERTICAL
+                  and p.extent_min_body[1] < -reach and p.extent_max_body[1] > reach]
+    if not candidates:
         return out
+    sel = np.isin(segs.seg_img, candidates)
     sid = segs.seg_img[sel]
     height = segs.camera_height_m + points[sel] @ up.astype(np.float32)
-    order = np.argsort(sid, kind="stable")
-    ids, starts = np.unique(sid[order], return_index=True)
+    order = np.lexsort((height, sid))  # by segment, then height
+    ids, starts, counts = np.unique(sid[order], return_index=True, return_counts=True)
+    ranked = height[order]
     # level segments: at the ground's own height (the ground, and any piece of it cut off)?
     level = np.array([p.cls == HORIZONTAL for p in segs.planes] + [False])
     on_ground = level & np.array([abs(p.height_m) <= cfg.ground_straddle_median_m
                                   for p in segs.planes] + [False])
     noise = []
-    for i, group in zip(ids, np.split(height[order], starts[1:]), strict=True):
-        lo, mid, hi = np.percentile(group, [5.0, 50.0, 95.0])
+    for i, start, n in zip(ids, starts, counts, strict=True):
+        lo, mid, hi = _sorted_percentiles(ranked[start : start + n], (5.0, 50.0, 95.0))
         if (lo < -cfg.ground_straddle_m and hi > cfg.ground_straddle_m
                 and abs(mid) < cfg.ground_straddle_median_m
                 and _ground_below(segs.seg_img, int(i), level, on_ground)):
             noise.append(i)
     if noise:
         out = np.isin(segs.seg_img, noise)
+    return out
+
+
+def _sorted_percentiles(values: NDArray[np.floating], qs: tuple[float, ...]) -> list[float]:
+    """Percentiles of sorted ``values``, interpolated linearly (numpy's default method)."""
+    n = len(values)
+    out = []
+    for q in qs:
+        pos = q / 100.0 * (n - 1)
+        lo = int(pos)
+        hi = min(lo + 1, n - 1)
+        out.append(float(values[lo] + (pos - lo) * (values[hi] - values[lo])))
     return out
 
 
