@@ -291,8 +291,10 @@ def _segment_scene(faces: list[tuple[NDArray[np.float64], int, float]]) -> tuple
         else:
             sid = len(planes)
             planes.append(Plane(id=sid, normal=np.zeros(3), offset=0.0, cls=cls, n_points=0,
-                                centroid_body=np.zeros(3), extent_min_body=np.zeros(3),
-                                extent_max_body=np.zeros(3), area_m2=0.0, height_m=at,
+                                centroid_body=np.zeros(3),
+                                extent_min_body=np.array([-1.0, heights.min(), 3.0]),
+                                extent_max_body=np.array([1.0, heights.max(), 3.0]),
+                                area_m2=0.0, height_m=at,
                                 tilt_deg=90.0 if cls == VERTICAL else 0.0))
         block = points[rows, cols]
         x = np.linspace(-1.0, 1.0, block.shape[1])[None, :] + np.zeros(block.shape[:2])
