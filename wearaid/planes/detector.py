@@ -753,7 +753,7 @@ def _ground_noise(
     if cfg.ground_straddle_m <= 0 or segs.ground_id < 0:
         return out
     # Only upright segments whose lowest and highest points straddle the ground can (their
-    # extents' heights are above the ground: the segments' reference is the ground found).
+    # extents are heights above the ground found).
     reach = cfg.ground_straddle_m
     candidates = [p.id for p in segs.planes if p.cls == VERTICAL
                   and p.extent_min_body[1] < -reach and p.extent_max_body[1] > reach]
