@@ -497,6 +497,34 @@ def test_a_strip_of_ground_corrects_the_imu_up_only_within_an_imus_error() -> No
     assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
 
 
+def test_a_strip_of_ground_before_a_drop_refines_the_up_only_within_an_imus_error() -> None:
+    # The near ground a strip half a metre deep before a 30 cm drop (pitched 20°, curb_down
+    # reads so 2.4-3.0 m ahead): stereo's depth bias tilts a strip's pitch by degrees (here
+    # 2.5°, a few centimetres at its ends; curb_down's had put the up 3.7° off). Even fitted
+    # through thousands of points, such a strip may move the IMU's up only within an IMU's own
+    # error (up_strip_correction_max_deg).
+    points, _, up, K = stepped_cloud([1.6], [-0.30], noise_at_1m=0.002, seed=4)
+    p = points.astype(np.float64)
+    forward = np.array([0.0, 0.0, 1.0]) - up[2] * up
+    forward /= np.linalg.norm(forward)
+    height, along = p @ up + 1.6, p @ forward
+    ground = (np.abs(height) < 0.02) & (along < 1.6)
+    depth = p[..., 2][ground]
+    assert 0.3 < np.percentile(depth, 95) - np.percentile(depth, 5) < 0.6
+    assert ground.sum() > 3000
+    lift = np.where(ground, (along - 1.35) * math.tan(math.radians(2.5)), 0.0)
+    dist = np.linalg.norm(p, axis=-1)
+    p *= ((dist - lift / ((p @ up) / dist)) / dist)[..., None]
+    tilted = p.astype(np.float32)
+    model = detect_planes(tilted, CONFIG.planes, up, K=K)
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
+    # Unbounded, the strip's tilt becomes the up's.
+    loose = dataclasses.replace(CONFIG.planes, clustering=dataclasses.replace(
+        CONFIG.planes.clustering, up_strip_correction_max_deg=6.0))
+    model = detect_planes(tilted, loose, up, K=K)
+    assert _angle_deg(model.up[None, :], up[None, :])[0] > 1.5
+
+
 def test_a_level_a_step_up_is_no_ground_for_the_up_where_its_riser_smears_into_it() -> None:
     # 1.6 m before a 17 cm step up the walker's own level is a strip at the bottom of the view
     # and the upper level has more points: it is the ground the up is refined on. Stereo smears

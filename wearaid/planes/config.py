@@ -81,11 +81,12 @@ class ClusterConfig:
         unit="m", min=0.0, max=2.0)
     up_near_range_m: float = param(3.0, help="the ground is fitted out to this depth to refine "
                                    "the up vector", unit="m", min=0.5, max=20.0)
-    up_min_span_m: float = param(0.6, help="the near level's voxels that first correct the up "
-                                 "vector must reach this far in depth (5th to 95th percentile) "
-                                 "to correct it by up to up_correction_max_deg: a tread's strip "
-                                 "cannot tell the pitch (its risers' smear tilts it)",
-                                 unit="m", min=0.0, max=10.0)
+    up_min_span_m: float = param(0.6, help="the near level that corrects the up vector (its "
+                                 "voxels first, then its points) must reach this far in depth "
+                                 "(5th to 95th percentile) to correct it by up to "
+                                 "up_correction_max_deg: a strip cannot tell the pitch (a "
+                                 "tread's risers' smear, or stereo's depth bias at its ends, "
+                                 "tilts it)", unit="m", min=0.0, max=10.0)
     up_strip_correction_max_deg: float = param(
         1.0, help="a level shorter than up_min_span_m may correct the up vector by at most this "
         "much (about a walking consumer IMU's gravity error): within it, the strip refines "

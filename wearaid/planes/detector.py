@@ -560,7 +560,14 @@ def _refined_up(
     p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
-    return _level_as_up(abc, up, anchor, cfg.up_correction_max_deg)
+    # Thousands of points do not give a strip leverage on pitch: stereo's depth bias at its two
+    # ends tilts it by degrees (pitched 20°, the ground before curb_down's edge, 2.4-3.0 m
+    # ahead, put the up 3.7° off an IMU 1.2° off). Like the voxels' first correction, a strip
+    # may refine the up only within an IMU's own error.
+    max_deg = cfg.up_correction_max_deg
+    if _span(p[:, 2]) < cfg.up_min_span_m:
+        max_deg = min(max_deg, cfg.up_strip_correction_max_deg)
+    return _level_as_up(abc, up, anchor, max_deg)
 
 
 def _clear_of_risers(
