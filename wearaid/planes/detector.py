@@ -560,14 +560,17 @@ def _refined_up(
     p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
-    # Thousands of points do not give a strip leverage on pitch: stereo's depth bias at its two
-    # ends tilts it by degrees (pitched 20°, the ground before curb_down's edge, 2.4-3.0 m
-    # ahead, put the up 3.7° off an IMU 1.2° off). Like the voxels' first correction, a strip
-    # may refine the up only within an IMU's own error.
-    max_deg = cfg.up_correction_max_deg
     if _span(p[:, 2]) < cfg.up_min_span_m:
-        max_deg = min(max_deg, cfg.up_strip_correction_max_deg)
-    return _level_as_up(abc, up, anchor, max_deg)
+        # Thousands of points do not give a strip leverage on pitch: stereo's depth bias at its
+        # two ends tilts it by degrees (pitched 20°, the ground before curb_down's edge, 2.4-3.0
+        # m ahead, put the up 3.7° off an IMU 1.2° off). A strip may refine the up it is given
+        # (the voxels' first correction, bounded for strips against the IMU, already made)
+        # only within an IMU's own error: before a step up, 1.8-2.1 m ahead, that takes an IMU
+        # 2.1° off, corrected to 0.9° by the longer level's voxels, on to the truth.
+        refined = _level_as_up(abc, up, up, cfg.up_strip_correction_max_deg)
+        return refined if float(refined @ anchor) >= np.cos(
+            np.radians(cfg.up_correction_max_deg)) else up
+    return _level_as_up(abc, up, anchor, cfg.up_correction_max_deg)
 
 
 def _clear_of_risers(
