@@ -146,6 +146,8 @@ hazards:
     merge_m: 0.6
     confirm_hits: 3
     confirm_hits_fall: 2
+    confirm_hits_head_near: 4
+    head_near_m: 3.0
     fall_fast_min_m: 0.08
     confirm_window: 6
     count_window: 9

@@ -574,6 +574,36 @@ def test_a_shallow_fall_is_confirmed_like_any_hazard() -> None:
         assert bool(out) == (i == 2), (i, out)
 
 
+def test_a_near_head_obstacle_needs_four_detections_and_sky_blobs_never_reach_them() -> None:
+    cfg = TrackingConfig()
+    assert cfg.confirm_hits_head_near == 4 and cfg.head_near_m == 3.0 and cfg.confirm_hits == 3
+
+    def head(z: float) -> Observation:
+        return Observation(HazardType.HEAD_OBSTACLE, 0.2, z, 1.6, 0.4, 0.8)
+
+    def first_report(zs: list[float | None]) -> int | None:
+        state = TrackerState()
+        for i, z in enumerate(zs):
+            state, out = update_tracks(state, [head(z)] if z is not None else [], i / 15, cfg)
+            if out:
+                return i
+        return None
+
+    # A sign at head height 2.5 m ahead (stepped into view), seen in every frame: reported from
+    # the fourth frame; 4 m ahead, from the third, as any hazard (there a real one at the
+    # view's top edge may be seen only every other frame).
+    assert first_report([2.5 - 0.08 * i for i in range(8)]) == 3
+    assert first_report([4.0 - 0.08 * i for i in range(8)]) == 2
+    assert first_report([4.0, None, 3.84, None, 3.68, None, 3.52, None]) == 4
+    # The sky matched on its noise, pitched 20° (the ramp walk, seed 0): a blob 1.2-1.6 m ahead
+    # in frames 0, 2, 5 of six, then 16, 25 and 39: never a head obstacle (it had been one).
+    sky: list[float | None] = [None] * 40
+    for i, z in {0: 1.22, 2: 1.40, 5: 1.20, 16: 1.21, 25: 1.55, 39: 1.47}.items():
+        sky[i] = z
+    assert first_report(sky) is None
+    assert first_report(sky[:6] + [None] * 4) is None
+
+
 @pytest.mark.parametrize("name", ["curb_down", "box_obstacle"])
 def test_simulated_walk_warns_early_and_accurately(name: str) -> None:
     from wearaid.evaluate.hazards import evaluate_walk

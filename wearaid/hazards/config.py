@@ -139,6 +139,14 @@ class TrackingConfig:
                                    "is at least this deep; a shallower one, which stereo noise "
                                    "fakes more easily (a ramp's top seen 3 m away), is "
                                    "confirmed like any hazard", unit="m", min=0.0, max=5.0)
+    confirm_hits_head_near: int = param(
+        4, help="detections that confirm a head obstacle nearer than head_near_m: there a real "
+        "one is hundreds of points in every frame, while the sky near the view's top edge, "
+        "matched on its noise, makes blobs at head height a metre or two ahead three frames in "
+        "six now and then (farther, a real one at the view's top edge is seen that sparsely too)",
+        min=1, max=100)
+    head_near_m: float = param(3.0, help="see confirm_hits_head_near", unit="m", min=0.0,
+                               max=20.0)
     confirm_window: int = param(6, help="frames within which those detections must fall",
                                 min=1, max=200)
     count_window: int = param(9, help="a flight's reported step count is the best supported of its "

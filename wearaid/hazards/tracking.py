@@ -164,7 +164,7 @@ def update_tracks(
             first_seen_s=t_s, last_seen_s=t_s, last_update_s=t_s, hit_frames=(frame,),
             types=(ob.type,), riser_m=ob.riser_m, tread_m=ob.tread_m,
             step_counts=(ob.steps,) if ob.steps and ob.count_complete else (),
-            confirmed=_hits_needed(FAMILY[ob.type], ob.height_m, config) <= 1,
+            confirmed=_hits_needed(FAMILY[ob.type], ob.height_m, ob.distance_m, config) <= 1,
             peak_height_m=ob.height_m,
         ))
         next_id += 1
@@ -269,7 +269,7 @@ def _absorb(track: Track, ob: Observation, t_s: float, frame: int, cfg: Tracking
         if speed > cfg.max_speed_mps:
             vx, vz = vx * cfg.max_speed_mps / speed, vz * cfg.max_speed_mps / speed
     hits = (*(f for f in track.hit_frames if frame - f < cfg.confirm_window), frame)
-    needed = _hits_needed(track.family, track.height_m, cfg)
+    needed = _hits_needed(track.family, track.height_m, math.hypot(x, z), cfg)
     confirmed = track.confirmed or len(hits) >= needed
     counts = track.step_counts
     if ob.steps and ob.count_complete:
@@ -328,10 +328,13 @@ def _nearest_riser(track: Track, ob: Observation, cfg: TrackingConfig) -> Observ
                    steps=None, riser_m=None, tread_m=None, count_complete=False)
 
 
-def _hits_needed(family: str, height_m: float, cfg: TrackingConfig) -> int:
-    """Detections that confirm a track: fewer for a fall of ``fall_fast_min_m`` or more."""
+def _hits_needed(family: str, height_m: float, distance_m: float, cfg: TrackingConfig) -> int:
+    """Detections that confirm a track: fewer for a fall of ``fall_fast_min_m`` or more, more
+    for a head obstacle nearer than ``head_near_m``."""
     if family == "down" and abs(height_m) >= cfg.fall_fast_min_m:
         return cfg.confirm_hits_fall
+    if family == "head" and distance_m < cfg.head_near_m:
+        return cfg.confirm_hits_head_near
     return cfg.confirm_hits
 
 
