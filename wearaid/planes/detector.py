@@ -566,7 +566,7 @@ def _refined_up(
         # m ahead, put the up 3.7° off an IMU 1.2° off). A strip may refine the up it is given
         # (the voxels' first correction, bounded for strips against the IMU, already made)
         # only within an IMU's own error: before a step up, 1.8-2.1 m ahead, that takes an IMU
-        # 2.1° off, corrected to 0.9° by the longer level's voxels, on to the truth.
+        # 2.1° off, corrected to 0.9° by the longer level's voxels, on to 0.55°.
         refined = _level_as_up(abc, up, up, cfg.up_strip_correction_max_deg)
         return refined if float(refined @ anchor) >= np.cos(
             np.radians(cfg.up_correction_max_deg)) else up
