@@ -462,14 +462,25 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
 
 def _level_as_up(
     abc: NDArray[np.float64], up: NDArray[np.float64], anchor: NDArray[np.float64],
-    max_deg: float,
+    strip: bool, cfg: ClusterConfig,
 ) -> NDArray[np.float64]:
     """The normal of a fitted level (inverse-depth plane ``abc``) as the new up, unless it is
-    further than ``max_deg`` from ``anchor``, the frame's first up (the IMU's or the estimated
-    one: bounding each pass's correction alone would let the passes add up)."""
+    further than ``up_correction_max_deg`` from ``anchor``, the frame's first up (the IMU's or
+    the estimated one: bounding each pass's correction alone would let the passes add up), or,
+    for a ``strip`` (a level shorter than ``up_min_span_m``), further than
+    ``up_strip_correction_max_deg`` from ``up``, the up it is given.
+
+    A strip has little leverage on pitch, however many points it has: its risers' smear, or
+    stereo's depth bias at its two ends, tilts it by degrees (pitched 20°, the ground before
+    curb_down's edge, 2.4-3.0 m ahead, put the up 3.7° off an IMU 1.2° off). Bounded against
+    the up it is given, not the IMU's, it can finish a longer level's correction: before a step
+    up, 1.8-2.1 m ahead, an IMU 2.1° off, corrected to 0.9° by the voxels, goes on to 0.55°.
+    """
     normal, _ = plane_from_abc(abc[None, :])
     fitted = normal[0] * np.sign(normal[0] @ up)
-    if fitted @ anchor < np.cos(np.radians(max_deg)):
+    if fitted @ anchor < np.cos(np.radians(cfg.up_correction_max_deg)):
+        return up
+    if strip and fitted @ up < np.cos(np.radians(cfg.up_strip_correction_max_deg)):
         return up
     return np.asarray(fitted, dtype=np.float64)
 
@@ -496,14 +507,10 @@ def _near_ground_up(
     if fits.counts[ground].sum() < cfg.up_min_plane_points:
         return up
     abc, ok = solve_sums(fits.sums[ground].sum(axis=0, keepdims=True))
-    # A level reaching less than up_min_span_m in depth (in front of a flight, a tread's strip
-    # between two risers) has little leverage on pitch, and those risers' smear tilts it: it may
-    # correct up only within an IMU's own error. (The refinement after clustering leaves a
-    # riser's foot out instead; these voxels are not yet grouped into planes.)
-    max_deg = cfg.up_correction_max_deg
-    if _span(fits.centroids[ground, 2]) < cfg.up_min_span_m:
-        max_deg = min(max_deg, cfg.up_strip_correction_max_deg)
-    return _level_as_up(abc[0], up, anchor, max_deg) if ok[0] else up
+    # In front of a flight the level may be a tread's strip between two risers. (The refinement
+    # after clustering leaves a riser's foot out too; these voxels are not yet in planes.)
+    strip = _span(fits.centroids[ground, 2]) < cfg.up_min_span_m
+    return _level_as_up(abc[0], up, anchor, strip, cfg) if ok[0] else up
 
 
 def _span(depth: NDArray[np.floating]) -> float:
@@ -560,17 +567,7 @@ def _refined_up(
     p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
-    if _span(p[:, 2]) < cfg.up_min_span_m:
-        # Thousands of points do not give a strip leverage on pitch: stereo's depth bias at its
-        # two ends tilts it by degrees (pitched 20°, the ground before curb_down's edge, 2.4-3.0
-        # m ahead, put the up 3.7° off an IMU 1.2° off). A strip may refine the up it is given
-        # (the voxels' first correction, bounded for strips against the IMU, already made)
-        # only within an IMU's own error: before a step up, 1.8-2.1 m ahead, that takes an IMU
-        # 2.1° off, corrected to 0.9° by the longer level's voxels, on to 0.55°.
-        refined = _level_as_up(abc, up, up, cfg.up_strip_correction_max_deg)
-        return refined if float(refined @ anchor) >= np.cos(
-            np.radians(cfg.up_correction_max_deg)) else up
-    return _level_as_up(abc, up, anchor, cfg.up_correction_max_deg)
+    return _level_as_up(abc, up, anchor, _span(p[:, 2]) < cfg.up_min_span_m, cfg)
 
 
 def _clear_of_risers(
