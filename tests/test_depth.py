@@ -48,7 +48,7 @@ def test_cloud_is_in_the_camera_frame_and_range_limited() -> None:
     # Ground below the optical axis: y (down) grows with the image row.
     y = result.points[..., 1]
     assert np.nanmedian(y[-40:-20]) > np.nanmedian(y[100:120])
-    assert set(result.timings_ms) == {"rectify", "disparity", "cloud"}
+    assert set(result.timings_ms) == {"rectify", "align", "disparity", "cloud"}
 
 
 def test_dithered_matching_undoes_sgbms_pixel_locking() -> None:

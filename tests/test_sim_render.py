@@ -303,3 +303,31 @@ def test_patches_flush_with_the_ground_are_the_ground_plane() -> None:
     # painted stripes are texture, not geometry: one plane, all horizontal
     assert np.all(frame.planes[np.isfinite(frame.depth)] == 0)
     assert np.all(frame.labels[np.isfinite(frame.depth)] == LABEL_HORIZONTAL)
+
+
+def test_motion_blur_smears_along_the_heads_motion_and_leaves_a_still_walker_sharp() -> None:
+    """30 ms of exposure: a walker who stands still is rendered exactly as without it; one
+    who nods (3 degrees at the step frequency, no scanning) loses more vertical detail than
+    horizontal, at every moment of the nod."""
+    sharp = dataclasses.replace(SimConfig(), noise=SimNoiseConfig(sensor_sigma=0.0))
+    blurred = dataclasses.replace(sharp, noise=dataclasses.replace(sharp.noise,
+                                                                   exposure_ms=30.0))
+    still = _scenario([], speed_mps=0.0)
+    a, b = render_frame(still, 1.0, sharp, seed=0), render_frame(still, 1.0, blurred, seed=0)
+    np.testing.assert_array_equal(a.left, b.left)
+    np.testing.assert_array_equal(a.right, b.right)
+
+    def detail(image: NDArray[np.uint8], dx: int, dy: int) -> float:
+        grad = cv2.Sobel(image.astype(np.float32), cv2.CV_32F, dx, dy)
+        return float(np.abs(grad)[20:-20, 20:-20].mean())
+
+    nodding = _scenario([], head={**STILL_HEAD, "pitch_deg": 3.0})
+    for t_s in (1.0, 1.1, 1.3, 1.6):
+        a, b = render_frame(nodding, t_s, sharp, seed=0), render_frame(nodding, t_s, blurred,
+                                                                        seed=0)
+        vertical = detail(b.left, 0, 1) / detail(a.left, 0, 1)
+        horizontal = detail(b.left, 1, 0) / detail(a.left, 1, 0)
+        assert vertical < 0.9
+        assert vertical < horizontal - 0.04
+        # the truth is the frame's own moment: blur moves no label or depth
+        np.testing.assert_array_equal(a.labels, b.labels)

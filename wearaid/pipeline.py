@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from wearaid.capture.base import StereoFrame
 from wearaid.config import Config
+from wearaid.depth.alignment import AlignmentState
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.stereo import DepthResult, DepthStage
 from wearaid.hazards.rules import GroundState, Observation, detect_hazards
@@ -24,15 +25,18 @@ from wearaid.hazards.types import Hazard
 from wearaid.planes.detector import PlanarModel, detect_planes
 
 #: The stages, in order, whose times every result reports.
-STAGES = ("rectify", "disparity", "cloud", "normals", "tensor_voting", "clustering", "hazards")
+STAGES = ("rectify", "align", "disparity", "cloud", "normals", "tensor_voting", "clustering",
+          "hazards")
 
 
 @dataclass(frozen=True)
 class StreamState:
-    """What lives across frames: the tracked ground and the hazard tracks."""
+    """What lives across frames: the tracked ground, the hazard tracks and the pair's row
+    alignment."""
 
     ground: GroundState
     tracker: TrackerState = field(default_factory=TrackerState)
+    alignment: AlignmentState = field(default_factory=AlignmentState)
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,10 @@ def process_frame(
     The frame's result and the stream's new state.
     """
     t0 = time.perf_counter()
-    depth = depth_stage.process(frame.left, frame.right)
+    # the alignment is measured on the stream's first frame and every align_every_frames
+    measure = state.alignment.measured == () or frame.index % config.depth.align_every_frames == 0
+    depth = depth_stage.process(frame.left, frame.right, alignment=state.alignment,
+                                measure=measure)
     gravity = up if up is not None else frame.up
     expected_h = state.ground.camera_height_m
     model = detect_planes(depth.points, config.planes, gravity, K=depth.K,
@@ -102,7 +109,7 @@ def process_frame(
         observations=observations, hazards=hazards, up_source=model.up_source,
         timings_ms=timings,
     )
-    return result, StreamState(ground, tracker)
+    return result, StreamState(ground, tracker, depth.alignment or state.alignment)
 
 
 class Pipeline:

@@ -86,6 +86,35 @@ class DepthConfig:
         "follows; where the reduced match found a nearer point, that point stays)",
         unit="m", min=0.1, max=10.0,
     )
+    align_rows: bool = param(
+        True, help="measure the rectified pair's residual row misalignment (the right camera "
+        "turned about its x axis or its optical axis since calibration) on corner features, "
+        "and resample the right image to undo it before matching"
+    )
+    align_every_frames: int = param(
+        15, help="a stream measures the alignment on every this many frames (it changes only "
+        "when the rig is knocked or flexes)", unit="frames", min=1, max=100000,
+    )
+    align_history: int = param(
+        9, help="the correction is the median of this many latest measurements", min=1, max=1000
+    )
+    align_features: int = param(
+        300, help="corners sought in the left image for a measurement", min=10, max=5000
+    )
+    align_min_matches: int = param(
+        40, help="a measurement needs this many corners followed into the right image and "
+        "back", min=3, max=5000,
+    )
+    align_min_correction_px: float = param(
+        0.25, help="a correction whose largest vertical offset in the image is smaller than "
+        "this is not applied (one frame's measurement of an aligned simulated pair: median "
+        "0.04 px, at most 0.24; and so small an offset costs the matcher little)", unit="px",
+        min=0.0, max=10.0,
+    )
+    align_max_deg: float = param(
+        1.0, help="a misalignment beyond this (pitch or roll) is not corrected: the rig is "
+        "reported misaligned and its depth is not trusted", unit="deg", min=0.0, max=10.0,
+    )
     min_range_m: float = param(
         0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0
     )

@@ -20,6 +20,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from wearaid.depth.alignment import (
+    AlignmentState,
+    RowAlignment,
+    measure_row_alignment,
+    undo_row_alignment,
+    update_alignment,
+)
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.config import DepthConfig
 from wearaid.errors import DataError
@@ -108,7 +115,10 @@ class DepthResult:
     K : (3, 3) float64, intrinsics of the rectified left image the points index
     baseline_m : the rectified baseline
     left : (H, W) uint8, the rectified left image at the cloud's size
-    timings_ms : stage name to milliseconds (rectify, disparity, cloud)
+    timings_ms : stage name to milliseconds (rectify, align, disparity, cloud)
+    alignment : the stream's row alignment after this frame (its ``correction`` was undone
+        before matching); None where none was asked for
+    alignment_measured : the pair's row misalignment measured on this frame, if it was
     """
 
     points: NDArray[np.float32]
@@ -117,6 +127,8 @@ class DepthResult:
     baseline_m: float
     left: NDArray[np.uint8]
     timings_ms: dict[str, float] = field(default_factory=dict)
+    alignment: AlignmentState | None = None
+    alignment_measured: RowAlignment | None = None
 
 
 def _check_image(name: str, image: NDArray[np.uint8], size: tuple[int, int]) -> None:
@@ -338,11 +350,41 @@ class DepthStage:
         points[..., 2] = z
         return points
 
-    def process(self, left: NDArray[np.uint8], right: NDArray[np.uint8]) -> DepthResult:
-        """Rectify, match and reproject one raw pair, timing each step."""
+    def measure_alignment(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8]
+    ) -> RowAlignment | None:
+        """The row misalignment of a rectified pair (None: too few corners matched)."""
+        return measure_row_alignment(left, right, self.K_native, self.config)
+
+    def update_alignment(
+        self, state: AlignmentState, measured: RowAlignment | None
+    ) -> AlignmentState:
+        """A stream's alignment state after one more measurement of this camera's."""
+        return update_alignment(state, measured, self.K_native, self.calibration.image_size,
+                                self.config)
+
+    def process(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8], *,
+        alignment: AlignmentState | None = None, measure: bool = False,
+    ) -> DepthResult:
+        """Rectify, match and reproject one raw pair, timing each step.
+
+        ``alignment``: the stream's row alignment so far, whose correction is undone before
+        matching; with ``measure`` this pair's misalignment is measured first and folded in
+        (a frame on its own: ``AlignmentState()`` and ``measure=True``). None, or
+        ``depth.align_rows`` off: the pair is matched as rectified.
+        """
         t0 = time.perf_counter()
         rl, rr = self.rectify(left, right)
         t1 = time.perf_counter()
+        measured = None
+        if alignment is not None and self.config.align_rows:
+            if measure:
+                measured = self.measure_alignment(rl, rr)
+                alignment = self.update_alignment(alignment, measured)
+            if alignment.correction is not None:
+                rr = undo_row_alignment(rr, alignment.correction, self.K_native)
+        t_align = time.perf_counter()
         small_left = self.reduce(rl)
         disp = self._match_pair(rl, rr, small_left)
         t2 = time.perf_counter()
@@ -356,7 +398,10 @@ class DepthStage:
             left=small_left,
             timings_ms={
                 "rectify": (t1 - t0) * 1e3,
-                "disparity": (t2 - t1) * 1e3,
+                "align": (t_align - t1) * 1e3,
+                "disparity": (t2 - t_align) * 1e3,
                 "cloud": (t3 - t2) * 1e3,
             },
+            alignment=alignment,
+            alignment_measured=measured,
         )

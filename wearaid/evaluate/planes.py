@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.config import Config
+from wearaid.depth.alignment import AlignmentState
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.stereo import DepthStage
 from wearaid.errors import DataError
@@ -93,7 +94,7 @@ def frame_from_file(path: Path, config: Config) -> EvalFrame:
             rectified=True,
         )
         stage = DepthStage(calib, config.depth)
-        depth = stage.process(frame.left, frame.right)
+        depth = stage.process(frame.left, frame.right, alignment=AlignmentState(), measure=True)
         # The cloud may be smaller than the pair (depth.process_width_px): truth follows it.
         return EvalFrame(
             name=frame.name, points=depth.points, labels=stage.sample(frame.labels),
@@ -133,7 +134,8 @@ def scenario_frames(
         at = list(times) if times else walk_times(duration, every_s)
         for t in at:
             rendered = renderer.render(t, seed)
-            depth = stage.process(rendered.left, rendered.right)
+            depth = stage.process(rendered.left, rendered.right, alignment=AlignmentState(),
+                                  measure=True)
             height = float(rendered.world_from_camera[1, 3]) - scenario.ground.height_m
             yield EvalFrame(
                 name=f"{scenario.name}@{t:.1f}s", points=depth.points,

@@ -54,6 +54,25 @@ class SimNoiseConfig:
         min=0.0,
         max=5.0,
     )
+    right_misalignment_deg: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0),
+        help="[pitch, yaw, roll]: the right camera turned this far about its own x, y and z "
+        "axes, which the calibration does not know (a rig knocked after calibration, or a "
+        "calibration's residual): pitch and roll leave rows misaligned (vertical disparity), "
+        "yaw adds a constant to every disparity (a depth bias growing with distance)",
+        unit="deg",
+        min=-5.0,
+        max=5.0,
+    )
+    exposure_ms: float = param(
+        0.0,
+        help="motion blur: each pixel integrates the scene over this much of the walker's "
+        "motion (head nodding, scanning, bob and the walk itself), centred on the frame's "
+        "time; 0 renders sharp frames",
+        unit="ms",
+        min=0.0,
+        max=100.0,
+    )
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,10 @@ from wearaid.sim.textures import (
 )
 from wearaid.sim.walker import camera_pose, scene_of, up_in_camera
 
+#: Depth at which motion blur takes a pixel that sees no surface (the sky).
+_SKY_DEPTH_M = 1000.0
+#: Most samples along a pixel's motion-blur path.
+_MAX_BLUR_SAMPLES = 24
 #: Texel of the leaf-occlusion pattern of tree crowns.
 _LEAF_TEXEL_M = 0.04
 #: Softness of a tree crown's rim relative to its radius.
@@ -183,8 +187,15 @@ class Renderer:
                 )
             )
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        self.pixel_grid = (xx, yy)
         r2 = ((xx - self.cx) ** 2 + (yy - self.cy) ** 2) / (self.cx**2 + self.cy**2)
         self.vignette = (1.0 - sim.noise.vignetting * r2).astype(np.float32)
+        pitch, yaw, roll = (math.radians(a) for a in sim.noise.right_misalignment_deg)
+        #: the right camera's axes in the left camera's frame (the calibration assumes I)
+        self.right_from_left = _rotation_z(roll) @ _rotation_y(yaw) @ _rotation_x(pitch)
+        #: the turned right camera's pixel -> the aligned one's (K turn K^-1), None if aligned
+        self.right_warp = (None if not any(sim.noise.right_misalignment_deg) else
+                           K @ self.right_from_left @ np.linalg.inv(K))
 
     # -- geometry -------------------------------------------------------------------------
 
@@ -483,18 +494,71 @@ class Renderer:
 
     # -- the frame ------------------------------------------------------------------------
 
+    def _motion_blur(
+        self, image: NDArray[np.float32], t_s: float, depth: NDArray[np.float32],
+        dirs: tuple[NDArray[np.float32], ...], origin: NDArray[np.float64], offset_m: float,
+    ) -> NDArray[np.float32]:
+        """``image`` (rendered at ``t_s``) integrated over ``sim.noise.exposure_ms`` of motion.
+
+        Each pixel's scene point (``origin + depth * dirs``, world frame) is projected into
+        the camera at the exposure's start and end; the pixel averages the sharp image along
+        that image-plane path, sampled every pixel or less (a static scene: the walker's
+        own motion is all that moves). ``offset_m`` is the camera's distance along the rig's
+        x from the left camera (0 for the left, the baseline for the right).
+        """
+        sim = self.sim
+        half = 0.5e-3 * sim.noise.exposure_ms
+        start = max(t_s - half, 0.0)
+        ends = []
+        for t in (start, start + 2.0 * half):
+            pose = camera_pose(self.scenario, t, sim)
+            ends.append((pose[:3, 3] + offset_m * pose[:3, 0], pose[:3, :3]))
+        # points with no hit (sky) are taken far away: their motion is the head's rotation
+        far = np.where(np.isfinite(depth), depth, np.float32(_SKY_DEPTH_M))
+        world = [np.float32(origin[k]) + far * dirs[k] for k in range(3)]
+        pixels = []
+        for centre, rot in ends:
+            r = rot.astype(np.float32)
+            rel = [world[k] - np.float32(centre[k]) for k in range(3)]
+            cam = [r[0, j] * rel[0] + r[1, j] * rel[1] + r[2, j] * rel[2] for j in range(3)]
+            z = np.maximum(cam[2], np.float32(sim.render.near_m))
+            pixels.append((self.f * cam[0] / z + self.cx, self.f * cam[1] / z + self.cy))
+        flow_x = pixels[1][0] - pixels[0][0]
+        flow_y = pixels[1][1] - pixels[0][1]
+        longest = float(np.sqrt(np.max(flow_x**2 + flow_y**2)))
+        samples = int(min(_MAX_BLUR_SAMPLES, max(2, math.ceil(longest) + 1)))
+        xx, yy = self.pixel_grid
+        out = np.zeros_like(image)
+        for s in np.linspace(-0.5, 0.5, samples, dtype=np.float32):
+            out += cv2.remap(image, xx + s * flow_x, yy + s * flow_y, cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REPLICATE)
+        return out / np.float32(samples)
+
     def render(self, t_s: float, seed: int) -> RenderedFrame:
         """Render walk time ``t_s``; the same seed gives the same frame."""
         sim = self.sim
         pose = camera_pose(self.scenario, t_s, sim)
+        noise = sim.noise
         rot, origin = pose[:3, :3], pose[:3, 3]
         origin_right = origin + sim.rig.baseline_m * rot[:, 0]
         hits_l, dirs = self.cast(origin, rot)
-        hits_r, _ = self.cast(origin_right, rot)
+        hits_r, dirs_r = self.cast(origin_right, rot)
         img_l = self.shade(hits_l, dirs, origin, rot, seed)
-        img_r = self.shade(hits_r, dirs, origin_right, rot, seed)
+        img_r = self.shade(hits_r, dirs_r, origin_right, rot, seed)
+        if noise.exposure_ms > 0:
+            img_l = self._motion_blur(img_l, t_s, hits_l.depth, dirs, origin, 0.0)
+            img_r = self._motion_blur(img_r, t_s, hits_r.depth, dirs_r, origin_right,
+                                      sim.rig.baseline_m)
+        if self.right_warp is not None:
+            # The turned right camera sees what the aligned one does, resampled through the
+            # turn's homography: a real camera's image is band-limited, so that is exact. (Rays
+            # cast 0.86 px apart instead sample the textures' under-filtered vertical detail
+            # anew: on stairs_up_6's treads that read as 1 px of false disparity.)
+            img_r = np.asarray(cv2.warpPerspective(
+                img_r, self.right_warp, (self.size[1], self.size[0]),
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE),
+                dtype=np.float32)
         rng = np.random.default_rng([seed, round(t_s * 1e6), 11])
-        noise = sim.noise
         if sim.light.target_grey > 0:
             # one auto-exposure for both cameras, as a synchronised stereo head does
             # aim at a mean grey, but keep highlights off the clip (concrete next to asphalt)
@@ -640,3 +704,18 @@ def render_frame(scenario: Scenario, t_s: float, sim: SimConfig, seed: int) -> R
     seed : seeds the textures, the sensor noise and the IMU noise (same seed, same frame)
     """
     return renderer_for(scenario, sim).render(t_s, seed)
+
+
+def _rotation_x(a: float) -> NDArray[np.float64]:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rotation_y(a: float) -> NDArray[np.float64]:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rotation_z(a: float) -> NDArray[np.float64]:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -1,0 +1,178 @@
+"""The pair's row misalignment: simulated, measured, undone, and tracked over a stream."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wearaid.config import load_config
+from wearaid.depth.alignment import AlignmentState, RowAlignment, update_alignment
+from wearaid.depth.stereo import DepthResult, DepthStage
+from wearaid.errors import ConfigError
+from wearaid.sim.config import SimConfig
+from wearaid.sim.render import RenderedFrame, renderer_for, rig_calibration
+from wearaid.sim.scenario import load_scenario
+
+CONFIG = load_config(Path(__file__).resolve().parents[1] / "config" / "sim.yaml")
+
+
+def _turned(pitch: float = 0.0, yaw: float = 0.0, roll: float = 0.0) -> SimConfig:
+    noise = dataclasses.replace(CONFIG.sim.noise, right_misalignment_deg=(pitch, yaw, roll))
+    return dataclasses.replace(CONFIG.sim, noise=noise)
+
+
+def _render(sim: SimConfig, name: str = "stairs_up", t_s: float = 2.0) -> RenderedFrame:
+    return renderer_for(load_scenario(name), sim).render(t_s, 0)
+
+
+def _stage() -> DepthStage:
+    return DepthStage(rig_calibration(CONFIG.sim), CONFIG.depth)
+
+
+def _disparity_error(result: DepthResult, truth: RenderedFrame, stage: DepthStage) -> (
+    tuple[float, float]
+):
+    """Median disparity error (px) and the share of pixels matched, within 4 m."""
+    near = truth.depth < 4.0
+    error = (result.disparity - float(stage.K[0, 0] * stage.baseline_m) / truth.depth)[near]
+    known = np.isfinite(error)
+    return float(np.median(error[known])), float(known.mean())
+
+
+@pytest.mark.parametrize(("pitch", "roll"), [(0.3, 0.0), (0.0, -0.3), (0.2, 0.25)])
+def test_a_turned_right_camera_is_measured_to_hundredths_of_a_degree(
+    pitch: float, roll: float
+) -> None:
+    stage = _stage()
+    frame = _render(_turned(pitch=pitch, roll=roll, yaw=0.05))  # yaw is invisible in rows
+    measured = stage.measure_alignment(frame.left, frame.right)
+    assert measured is not None
+    assert measured.matches >= 200
+    assert measured.pitch_deg == pytest.approx(pitch, abs=0.03)
+    assert measured.roll_deg == pytest.approx(roll, abs=0.04)
+    # the largest vertical offset (a 0.3 degree pitch: 1.3 px; a roll: 0.8 px at the corners)
+    truth = RowAlignment(pitch, roll, matches=0, residual_px=0.0)
+    assert measured.worst_offset_px(stage.K, (320, 240)) == pytest.approx(
+        truth.worst_offset_px(stage.K, (320, 240)), abs=0.15)
+
+
+def test_an_aligned_pair_measures_near_zero_and_is_left_as_it_is() -> None:
+    stage = _stage()
+    frame = _render(CONFIG.sim)
+    measured = stage.measure_alignment(frame.left, frame.right)
+    assert measured is not None
+    assert abs(measured.pitch_deg) < 0.02 and abs(measured.roll_deg) < 0.04
+    result = stage.process(frame.left, frame.right, alignment=AlignmentState(), measure=True)
+    assert result.alignment is not None and result.alignment.correction is None
+    plain = stage.process(frame.left, frame.right)
+    np.testing.assert_array_equal(result.disparity, plain.disparity)
+
+
+def test_a_yawed_right_camera_adds_its_angle_to_every_disparity() -> None:
+    """The simulator's yaw: f * tan(yaw) more disparity everywhere (here 0.43 px), which no
+    row alignment can see."""
+    stage = _stage()
+    ideal, yawed = _render(CONFIG.sim, "curb_up", 1.0), _render(_turned(yaw=0.1), "curb_up", 1.0)
+    base, _ = _disparity_error(stage.process(ideal.left, ideal.right), ideal, stage)
+    turned, _ = _disparity_error(stage.process(yawed.left, yawed.right), yawed, stage)
+    expected = float(stage.K[0, 0]) * math.tan(math.radians(0.1))
+    assert turned - base == pytest.approx(expected, abs=0.08)
+    measured = stage.measure_alignment(yawed.left, yawed.right)
+    assert measured is not None and measured.worst_offset_px(stage.K, (320, 240)) < 0.25
+
+
+def test_undoing_a_roll_restores_the_matchers_disparities() -> None:
+    """A 0.4 degree roll shifts rows sideways by up to 0.8 px (the ground's disparity biased
+    by -0.5 px); undone, the bias is the aligned pair's again."""
+    stage = _stage()
+    ideal, rolled = _render(CONFIG.sim, "curb_up", 1.0), _render(_turned(roll=0.4), "curb_up", 1.0)
+    base, base_known = _disparity_error(stage.process(ideal.left, ideal.right), ideal, stage)
+    raw, _ = _disparity_error(stage.process(rolled.left, rolled.right), rolled, stage)
+    fixed_result = stage.process(rolled.left, rolled.right, alignment=AlignmentState(),
+                                 measure=True)
+    fixed, fixed_known = _disparity_error(fixed_result, rolled, stage)
+    assert abs(raw - base) > 0.3
+    assert abs(fixed - base) < 0.05
+    assert fixed_known >= base_known - 0.005
+    assert fixed_result.alignment is not None
+    assert fixed_result.alignment.correction is not None
+    assert fixed_result.alignment.correction.roll_deg == pytest.approx(0.4, abs=0.04)
+
+
+def test_undoing_a_pitch_gets_back_the_points_it_cost() -> None:
+    stage = _stage()
+    ideal, pitched = _render(CONFIG.sim, "curb_up", 1.0), _render(_turned(pitch=0.4), "curb_up",
+                                                                   1.0)
+    _, base_known = _disparity_error(stage.process(ideal.left, ideal.right), ideal, stage)
+    _, raw_known = _disparity_error(stage.process(pitched.left, pitched.right), pitched, stage)
+    _, fixed_known = _disparity_error(
+        stage.process(pitched.left, pitched.right, alignment=AlignmentState(), measure=True),
+        pitched, stage)
+    assert raw_known < base_known - 0.01
+    assert fixed_known >= base_known - 0.003
+
+
+def _measurement(pitch: float, roll: float = 0.0) -> RowAlignment:
+    return RowAlignment(pitch, roll, matches=100, residual_px=0.1)
+
+
+def test_a_stream_corrects_by_the_median_of_its_latest_measurements() -> None:
+    cfg = dataclasses.replace(CONFIG.depth, align_history=3)
+    K = rig_calibration(CONFIG.sim).K1
+    state = AlignmentState()
+    for pitch in (0.30, 0.32, 5.0):  # one wild measurement does not move the median far
+        state = update_alignment(state, _measurement(pitch), K, (320, 240), cfg)
+    assert state.correction is not None and state.correction.pitch_deg == pytest.approx(0.32)
+    state = update_alignment(state, None, K, (320, 240), cfg)  # nothing measured: unchanged
+    assert state.correction is not None and state.correction.pitch_deg == pytest.approx(0.32)
+    for pitch in (0.01, 0.02):  # the rig settled back (only the latest 3 count)
+        state = update_alignment(state, _measurement(pitch), K, (320, 240), cfg)
+    assert len(state.measured) == 3
+    assert state.correction is None and not state.misaligned  # 0.02 deg: 0.09 px, not applied
+
+
+def test_a_rig_turned_beyond_repair_is_reported_and_not_corrected() -> None:
+    K = rig_calibration(CONFIG.sim).K1
+    state = AlignmentState()
+    for _ in range(3):
+        state = update_alignment(state, _measurement(0.1, roll=1.6), K, (320, 240), CONFIG.depth)
+    assert state.misaligned and state.correction is None
+
+
+def test_a_stream_measures_on_its_first_frame_and_every_align_every_frames() -> None:
+    from wearaid.capture.base import StereoFrame
+    from wearaid.pipeline import Pipeline
+
+    sim = _turned(pitch=0.3)
+    config = dataclasses.replace(CONFIG, sim=sim,
+                                 depth=dataclasses.replace(CONFIG.depth, align_every_frames=3))
+    pipeline = Pipeline(rig_calibration(sim), config)
+    renderer = renderer_for(load_scenario("step_up"), sim)
+    measured_on = []
+    for index in range(5):
+        frame = renderer.render(index / 15.0, 0)
+        result = pipeline.process(StereoFrame(left=frame.left, right=frame.right, index=index,
+                                              t_s=index / 15.0, source_t_s=index / 15.0,
+                                              up=frame.up_imu))
+        if result.depth.alignment_measured is not None:
+            measured_on.append(index)
+        assert result.depth.alignment is not None
+        correction = result.depth.alignment.correction
+        assert correction is not None and correction.pitch_deg == pytest.approx(0.3, abs=0.03)
+    assert measured_on == [0, 3]
+    assert len(pipeline.state.alignment.measured) == 2
+
+
+def test_bad_alignment_settings_name_the_key(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("extends: " + str(Path(__file__).resolve().parents[1] / "config" / "sim.yaml")
+                    + "\ndepth:\n  align_history: 0\nsim:\n  noise:\n"
+                    "    right_misalignment_deg: [0.1, 'up', 0.0]\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert "depth.align_history" in str(err.value) and "0" in str(err.value)
+    assert "sim.noise.right_misalignment_deg" in str(err.value) and "'up'" in str(err.value)
