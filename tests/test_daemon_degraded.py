@@ -259,3 +259,38 @@ def test_a_belt_missing_at_start_is_announced_then_opened_when_plugged_in(tmp_pa
     assert on is not None and on.t > t_plug  # the daemon drove the belt once it was there
     status = [e["status"] for e in _jsonl(out / "events.jsonl") if e["event"] == "status"]
     assert status[:1] == ["belt_offline"] and "belt_restored" in status
+
+
+def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Path) -> None:
+    """The right camera rolled 1.5 degrees since calibration (6 px of vertical disparity at
+    the image's sides): the stream measures it on its first frame, the walker is told vision
+    is off in place of "ready", the belt plays the vision-offline pattern, and no hazard is
+    cued from that depth."""
+    config = tmp_path / "wearaid.yaml"
+    config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
+                      "sim:\n  noise:\n    right_misalignment_deg: [0.0, 0.0, 1.5]\n",
+                      encoding="utf-8")
+    out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
+    done = subprocess.run(
+        [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",
+         "step_up", "--duration", "3", "--out", str(out), "--log", str(log)],
+        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    records = _jsonl(log)
+    turned = [r for r in records if r["event"] == "camera_misaligned"]
+    assert len(turned) == 1
+    assert turned[0]["roll_deg"] == pytest.approx(1.5, abs=0.1)
+    assert abs(turned[0]["pitch_deg"]) < 0.15
+    offline = next(r for r in records if r["event"] == "vision_offline")
+    assert "recalibrate" in offline["reason"] and "depth.align_max_deg" in offline["reason"]
+    ready = next(r for r in records if r["event"] == "ready")
+    assert ready["status"] == "degraded: vision offline, camera misaligned (recalibrate)"
+    heard = [r["key"] for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
+    assert heard == ["vision_offline"]  # no "ready", and no hazard from misaligned depth
+    belt = _jsonl(out / "belt.jsonl")
+    assert any(all(m == 128 for m in e["motors"]) for e in belt)
+    assert not any(belt[-1]["motors"])
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["degraded_at_end"] == ["vision offline", "camera misaligned (recalibrate)"]
+    assert summary["frames_processed"] >= 10  # it kept measuring, and did not stop

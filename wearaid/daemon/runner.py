@@ -266,6 +266,7 @@ class Daemon:
         self._pipeline: Pipeline | None = None
         self._vision = _Health.OFFLINE
         self._vision_announced = False
+        self._misaligned = False  # the pair's rows are beyond repair: its depth is not used
         self._camera_ended = False
         self._last_frame_s: float | None = None
         self._stream_started_s = -math.inf
@@ -389,7 +390,8 @@ class Daemon:
         t0 = time.monotonic()
         try:
             check_frame(frame, calibration)
-            self._pipeline.process(frame)
+            # a rig misaligned beyond repair is announced in place of "ready"
+            self._check_alignment(self._pipeline.process(frame), time.monotonic())
         except DataError as exc:
             self.log.warning("bad_frame", index=frame.index, error=str(exc), warm_up=True)
         self._pipeline.reset()
@@ -546,8 +548,10 @@ class Daemon:
             return
         done_s = time.monotonic()
         self._last_frame_s = done_s
+        self._check_alignment(result, done_s)
         if (
             self._vision is not _Health.OK
+            and not self._misaligned
             and self._grabber is not None
             and (self._grabber.state is CameraState.STREAMING)
         ):
@@ -562,6 +566,8 @@ class Daemon:
                            frame_to_result_ms=round((done_s - frame.t_s) * 1e3, 1),
                            timings_ms={k: round(v, 1) for k, v in result.timings_ms.items()},
                            hazards=len(result.hazards), up=result.up_source)  # fmt: skip
+        if self._misaligned:
+            return  # the walker was told vision is off: nothing from this depth is cued
         hazards = result.hazards
         if hazards:
             stats.hazard_reports += 1
@@ -574,6 +580,28 @@ class Daemon:
         self._drive_belt(hazards, time.monotonic(), frame=frame)
         if self._writer is not None and frame.index % self.config.daemon.annotate_every_frames == 0:
             self._writer.add(result)
+
+    def _check_alignment(self, result: FrameResult, now: float) -> None:
+        """Vision goes offline while the pair's rows are misaligned beyond correction (its
+        matches, and so every hazard or its absence, are not to be trusted), and comes back
+        once a measurement finds them within reach again."""
+        alignment = result.depth.alignment
+        misaligned = alignment is not None and alignment.misaligned
+        if misaligned == self._misaligned:
+            return
+        self._misaligned = misaligned
+        if misaligned and alignment is not None and alignment.estimate is not None:
+            turn = alignment.estimate
+            reason = (f"camera misaligned: the right camera is turned {turn.pitch_deg:+.2f} deg "
+                      f"(pitch) and {turn.roll_deg:+.2f} deg (roll) from its calibration, "
+                      f"beyond depth.align_max_deg {self.config.depth.align_max_deg}; "
+                      "recalibrate the eyepiece")
+            self.log.error("camera_misaligned", pitch_deg=round(turn.pitch_deg, 3),
+                           roll_deg=round(turn.roll_deg, 3))
+            self._set_vision_offline(now, reason, note="walker told; the alignment is measured "
+                                     "again every depth.align_every_frames frames")
+        else:
+            self.log.info("camera_realigned")
 
     def _cue(self, hazards: list[Hazard], frame: StereoFrame) -> None:
         if self._player is None or self._audio is not _Health.OK:
@@ -663,13 +691,14 @@ class Daemon:
             self.log.info("camera_ended", detail=ev.error)
             self._camera_ended = True
 
-    def _set_vision_offline(self, now: float, reason: str) -> None:
+    def _set_vision_offline(self, now: float, reason: str,
+                            note: str = "walker told; retrying the camera") -> None:
         self._vision = _Health.OFFLINE
         if self._vision_announced:
             return
         self._vision_announced = True
         self._offline_since_s = now
-        self.log.error("vision_offline", reason=reason, note="walker told; retrying the camera")
+        self.log.error("vision_offline", reason=reason, note=note)
         if self._player is not None and self._audio is _Health.OK:
             with contextlib.suppress(DeviceError):
                 for ev in self._player.silence(now):
@@ -892,6 +921,8 @@ class Daemon:
         problems = []
         if self._vision is not _Health.OK:
             problems.append("vision offline")
+        if self._misaligned:
+            problems.append("camera misaligned (recalibrate)")
         if self._audio is not _Health.OK:
             problems.append("audio offline")
         if self._belt is None or self._belt_link_state is LinkState.LOST:

@@ -131,12 +131,14 @@ def undo_row_alignment(
 @dataclass(frozen=True)
 class AlignmentState:
     """What a stream knows of its pair's alignment: the latest measurements, oldest first,
-    and the correction they give (their median; None until one is measured or while it is
-    too small to matter)."""
+    their median (``estimate``), and the correction it gives (None until one is measured,
+    while it is too small to matter, or when ``misaligned``: beyond ``align_max_deg``, not
+    corrected, and the depth not to be trusted)."""
 
     measured: tuple[RowAlignment, ...] = ()
+    estimate: RowAlignment | None = None
     correction: RowAlignment | None = None
-    misaligned: bool = False  # beyond ``align_max_deg``: not corrected, depth not trusted
+    misaligned: bool = False
 
 
 def update_alignment(
@@ -156,4 +158,4 @@ def update_alignment(
     misaligned = max(abs(median.pitch_deg), abs(median.roll_deg)) > config.align_max_deg
     small = median.worst_offset_px(K, size) < config.align_min_correction_px
     correction = None if misaligned or small else median
-    return AlignmentState(history, correction, misaligned)
+    return AlignmentState(history, median, correction, misaligned)

@@ -96,7 +96,9 @@ class DepthConfig:
         "when the rig is knocked or flexes)", unit="frames", min=1, max=100000,
     )
     align_history: int = param(
-        9, help="the correction is the median of this many latest measurements", min=1, max=1000
+        5, help="the correction is the median of this many latest measurements (a rig "
+        "knocked mid-walk is corrected, or reported, from the third measurement after)",
+        min=1, max=1000,
     )
     align_features: int = param(
         300, help="corners sought in the left image for a measurement", min=10, max=5000
