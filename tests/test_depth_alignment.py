@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wearaid.config import load_config
 from wearaid.depth.alignment import AlignmentState, RowAlignment, update_alignment
@@ -176,3 +177,46 @@ def test_bad_alignment_settings_name_the_key(tmp_path: Path) -> None:
         load_config(path)
     assert "depth.align_history" in str(err.value) and "0" in str(err.value)
     assert "sim.noise.right_misalignment_deg" in str(err.value) and "'up'" in str(err.value)
+
+
+def test_a_real_street_pair_turned_after_calibration_is_measured_and_restored(
+    shared_data: Path,
+) -> None:
+    """KITTI 2012 000070 (a real, rectified street pair; ../shared/data), its right image
+    resampled as a right camera pitched 0.15 degrees would see it (1.9 px at f = 719 px):
+    the pitch is measured to 0.02 degrees, and undone the matcher's bad pixels are those of the
+    pair as given, where the turn had doubled them."""
+    import cv2
+
+    from wearaid.depth.alignment import measure_row_alignment, undo_row_alignment
+    from wearaid.evaluate.depth import _real_pair
+
+    kitti = shared_data / "kitti2012_000070"
+    if not (kitti / "image_0").is_dir():
+        pytest.skip(f"KITTI 000070 not present in {shared_data}")
+    left = cv2.imread(str(kitti / "image_0" / "000070_10.png"), cv2.IMREAD_GRAYSCALE)
+    right = cv2.imread(str(kitti / "image_1" / "000070_10.png"), cv2.IMREAD_GRAYSCALE)
+    raw = cv2.imread(str(kitti / "disp_noc" / "000070_10.png"), cv2.IMREAD_UNCHANGED)
+    truth = raw.astype(np.float64) / 256.0
+    truth[raw == 0] = np.nan
+    K = np.array([[718.856, 0.0, 607.1928], [0.0, 718.856, 185.2157], [0.0, 0.0, 1.0]])
+    given = measure_row_alignment(left, right, K, CONFIG.depth)
+    assert given is not None and abs(given.pitch_deg) < 0.02  # KITTI's own residual is small
+    turn = math.radians(0.15)
+    to_turned = K @ np.array([[1.0, 0.0, 0.0], [0.0, math.cos(turn), -math.sin(turn)],
+                              [0.0, math.sin(turn), math.cos(turn)]]) @ np.linalg.inv(K)
+    turned = cv2.warpPerspective(right, to_turned, (right.shape[1], right.shape[0]),
+                                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                 borderMode=cv2.BORDER_REPLICATE)
+    measured = measure_row_alignment(left, turned, K, CONFIG.depth)
+    assert measured is not None
+    assert measured.pitch_deg - given.pitch_deg == pytest.approx(0.15, abs=0.02)
+    restored = undo_row_alignment(turned, measured, K)
+
+    def bad(image: NDArray[np.uint8]) -> float:
+        entry = _real_pair("kitti", left, image, truth, 718.856, 0.53716, 0.0, 0.5, CONFIG)
+        return float(entry["bad_pixel_rate"])
+
+    as_given, as_turned, as_restored = bad(right), bad(turned), bad(restored)
+    assert as_turned > 1.6 * as_given
+    assert as_restored < as_given + 0.006

@@ -1,0 +1,4 @@
+extends: ../../../config/sim.yaml
+sim:
+  noise:
+    exposure_ms: 10.0

@@ -1,0 +1,6 @@
+extends: ../../../config/sim.yaml
+sim:
+  noise:
+    right_misalignment_deg: [0.0, 0.0, 0.4]
+depth:
+  align_rows: false
