@@ -220,3 +220,29 @@ def test_a_real_street_pair_turned_after_calibration_is_measured_and_restored(
     as_given, as_turned, as_restored = bad(right), bad(turned), bad(restored)
     assert as_turned > 1.6 * as_given
     assert as_restored < as_given + 0.006
+
+
+def test_eval_planes_reports_and_undoes_a_recorded_pairs_misalignment(tmp_path: Path) -> None:
+    """A labelled frame file holding only the pair (as a recording would), its right camera
+    pitched 0.3 degrees: `eval planes` measures the turn, undoes it, and says so."""
+    from wearaid.evaluate.planes import evaluate_frames, frame_from_file
+
+    sim = _turned(pitch=0.3)
+    frame = _render(sim, "curb_up", 1.0)
+    path = tmp_path / "recorded.npz"
+    np.savez(path, left=frame.left, right=frame.right, labels=frame.labels,
+             K=rig_calibration(sim).K1, baseline_m=np.float64(sim.rig.baseline_m),
+             up=frame.up_imu)
+    report = evaluate_frames(iter([frame_from_file(path, CONFIG)]), CONFIG, ["tensor_voting"],
+                             None)
+    turn = report["frames"][0]["row_alignment"]
+    assert turn["pitch_deg"] == pytest.approx(0.3, abs=0.03) and turn["corrected"]
+    assert report["summary"]["row_alignment"]["frames_corrected"] == 1
+    plain = dataclasses.replace(CONFIG, depth=dataclasses.replace(CONFIG.depth,
+                                                                  align_rows=False))
+    as_given = evaluate_frames(iter([frame_from_file(path, plain)]), plain, ["tensor_voting"],
+                               None)
+    assert "row_alignment" not in as_given["frames"][0]
+    undone = report["frames"][0]["tensor_voting"]["misclassification"]
+    # measured: 0.042 undone, 0.063 as given
+    assert undone < as_given["frames"][0]["tensor_voting"]["misclassification"] - 0.01

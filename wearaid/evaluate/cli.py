@@ -115,6 +115,13 @@ def _eval_planes(args: argparse.Namespace) -> int:
         if up:
             print(f"{m} up vector vs gravity: mean {up['mean']:.2f}, p95 {up['p95']:.2f}, "
                   f"max {up['max']:.2f} deg")
+    rows_aligned = summary.get("row_alignment")
+    if rows_aligned:
+        pitch, roll = rows_aligned["pitch_deg"], rows_aligned["roll_deg"]
+        print(f"stereo rows (right camera's turn, measured): pitch mean {pitch['mean']:+.3f}, "
+              f"roll mean {roll['mean']:+.3f} deg; {rows_aligned['frames_corrected']} of "
+              f"{rows_aligned['frames_measured']} pairs corrected, "
+              f"{rows_aligned['frames_misaligned']} beyond depth.align_max_deg")
     lo, hi = summary["range_m"]
     print(f"depth range used: {lo:g}-{hi:g} m")
     return 0

@@ -70,6 +70,7 @@ class EvalFrame:
     truth_planes: NDArray[np.int32] | None = None
     truth_depth: NDArray[np.float32] | None = None
     up_true: NDArray[np.float64] | None = None  # gravity, where known (rendered frames)
+    alignment: AlignmentState | None = None  # the stereo pair's measured row alignment
 
 
 def angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -101,6 +102,7 @@ def frame_from_file(path: Path, config: Config) -> EvalFrame:
             up=frame.up, K=depth.K, image=depth.left,
             camera_height_m=config.sim.camera_height_m,
             truth_planes=None if frame.planes is None else stage.sample(frame.planes),
+            alignment=depth.alignment,
         )
     return EvalFrame(
         name=frame.name, points=points, labels=frame.labels, up=frame.up, K=frame.K,
@@ -143,6 +145,7 @@ def scenario_frames(
                 image=depth.left, camera_height_m=height,
                 truth_planes=stage.sample(rendered.planes),
                 truth_depth=stage.sample(rendered.depth), up_true=rendered.up_true,
+                alignment=depth.alignment,
             )
 
 
@@ -271,6 +274,13 @@ def evaluate_frames(
         entry: dict[str, Any] = {"name": frame.name}
         if frame.up_true is not None and frame.up is not None:
             entry["imu_up_error_deg"] = angle_deg(frame.up, frame.up_true)
+        if frame.alignment is not None and frame.alignment.estimate is not None:
+            turn = frame.alignment.estimate
+            entry["row_alignment"] = {
+                "pitch_deg": turn.pitch_deg, "roll_deg": turn.roll_deg, "matches": turn.matches,
+                "corrected": frame.alignment.correction is not None,
+                "misaligned": frame.alignment.misaligned,
+            }
         models: dict[str, PlanarModel] = {}
         for method in methods:
             model, ms = run_method(frame, config, method)
@@ -309,5 +319,14 @@ def evaluate_frames(
     imu = [r["imu_up_error_deg"] for r in results if "imu_up_error_deg" in r]
     if imu:
         summary["imu_up_error_deg"] = _spread(imu)
+    aligned = [r["row_alignment"] for r in results if "row_alignment" in r]
+    if aligned:  # the pairs' row misalignment, as measured, and how many were undone
+        summary["row_alignment"] = {
+            "frames_measured": len(aligned),
+            "frames_corrected": sum(a["corrected"] for a in aligned),
+            "frames_misaligned": sum(a["misaligned"] for a in aligned),
+            "pitch_deg": _spread([a["pitch_deg"] for a in aligned]),
+            "roll_deg": _spread([a["roll_deg"] for a in aligned]),
+        }
     summary["range_m"] = [config.depth.min_range_m, config.depth.max_range_m]
     return {"frames": results, "summary": summary}

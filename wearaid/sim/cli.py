@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
+from wearaid.depth.alignment import AlignmentState
 from wearaid.errors import ConfigError, DataError
 
 if TYPE_CHECKING:
@@ -77,7 +78,7 @@ def write_frame(
     """Write one labelled frame (.npz) and its PNG previews, at the size of the cloud that
     ``stage`` (a DepthStage) makes of it (a reduced pair's truth sampled on the cloud's grid);
     return the .npz path and the depth result."""
-    result = stage.process(frame.left, frame.right)
+    result = stage.process(frame.left, frame.right, alignment=AlignmentState(), measure=True)
     left, right = result.left, stage.reduce(stage.rectify(frame.left, frame.right)[1])
     depth, labels = stage.sample(frame.depth), stage.sample(frame.labels)
     out_dir.mkdir(parents=True, exist_ok=True)
