@@ -246,3 +246,42 @@ def test_eval_planes_reports_and_undoes_a_recorded_pairs_misalignment(tmp_path: 
     undone = report["frames"][0]["tensor_voting"]["misclassification"]
     # measured: 0.042 undone, 0.063 as given
     assert undone < as_given["frames"][0]["tensor_voting"]["misclassification"] - 0.01
+
+
+def test_a_right_camera_exposing_late_sees_the_head_turned() -> None:
+    """sim.noise.right_delay_ms: the right camera exposes 10 ms after the left while the head
+    scans (a walker standing still, turning the head about the vertical). In the camera's
+    frame, pitched 30 degrees down, that turn is a yaw (every disparity grows by the focal
+    length times it) and a roll (half as large: sin 30 degrees), which the rows show."""
+    import yaml
+
+    from wearaid.sim.scenario import parse_scenario
+    from wearaid.sim.walker import camera_pose
+
+    mapping = yaml.safe_load((Path(__file__).resolve().parents[1] / "wearaid" / "sim"
+                              / "scenarios" / "curb_up.yaml").read_text(encoding="utf-8"))
+    mapping["walk"]["speed_mps"] = 0.0
+    mapping["walk"]["head"] = {"yaw_deg": 20.0}
+    scenario = parse_scenario(mapping, "standing")
+    late = dataclasses.replace(
+        CONFIG.sim, noise=dataclasses.replace(CONFIG.sim.noise, right_delay_ms=10.0))
+    stage = _stage()
+    shifts = []
+    for t_s in (0.5, 1.5, 2.5):
+        before = camera_pose(scenario, t_s, CONFIG.sim)[:3, :3]
+        after = camera_pose(scenario, t_s + 0.010, CONFIG.sim)[:3, :3]
+        turn = before.T @ after  # the late camera's axes in the left one's frame
+        yaw = math.atan2(turn[0, 2], turn[2, 2])
+        synced = renderer_for(scenario, CONFIG.sim).render(t_s, 0)
+        delayed = renderer_for(scenario, late).render(t_s, 0)
+        base, _ = _disparity_error(stage.process(synced.left, synced.right), synced, stage)
+        moved, _ = _disparity_error(stage.process(delayed.left, delayed.right), delayed, stage)
+        expected = float(stage.K[0, 0]) * math.tan(yaw)
+        shifts.append((moved - base, expected))
+        assert moved - base == pytest.approx(expected, abs=0.08)
+        rows = stage.measure_alignment(delayed.left, delayed.right)
+        assert rows is not None
+        assert rows.roll_deg == pytest.approx(math.degrees(math.atan2(turn[1, 0], turn[0, 0])),
+                                              abs=0.03)
+        assert abs(rows.pitch_deg) < 0.03
+    assert max(abs(e) for _, e in shifts) > 0.2  # the head did turn enough to tell

@@ -64,6 +64,16 @@ class SimNoiseConfig:
         min=-5.0,
         max=5.0,
     )
+    right_delay_ms: float = param(
+        0.0,
+        help="the right camera exposes this long after the left (two cameras not triggered "
+        "together; capture pairs them within camera.opencv.max_skew_s, 10 ms): while the head "
+        "turns the pair is taken from two poses, which turns the right camera by the head's "
+        "rotation in that time and moves it by its travel; 0: synchronised",
+        unit="ms",
+        min=0.0,
+        max=100.0,
+    )
     exposure_ms: float = param(
         0.0,
         help="motion blur: each pixel integrates the scene over this much of the walker's "

@@ -494,37 +494,38 @@ class Renderer:
 
     # -- the frame ------------------------------------------------------------------------
 
-    def _motion_blur(
-        self, image: NDArray[np.float32], t_s: float, depth: NDArray[np.float32],
+    def _flow(
+        self, t_from: float, t_to: float, depth: NDArray[np.float32],
         dirs: tuple[NDArray[np.float32], ...], origin: NDArray[np.float64], offset_m: float,
-    ) -> NDArray[np.float32]:
-        """``image`` (rendered at ``t_s``) integrated over ``sim.noise.exposure_ms`` of motion.
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """(x, y) image motion of each pixel's scene point between the camera's poses at walk
+        times ``t_from`` and ``t_to``, pixels, (H, W) float32 each (a static scene: the
+        walker's own motion is all that moves).
 
-        Each pixel's scene point (``origin + depth * dirs``, world frame) is projected into
-        the camera at the exposure's start and end; the pixel averages the sharp image along
-        that image-plane path, sampled every pixel or less (a static scene: the walker's
-        own motion is all that moves). ``offset_m`` is the camera's distance along the rig's
-        x from the left camera (0 for the left, the baseline for the right).
+        The point is ``origin + depth * dirs`` (world frame, as cast); ``offset_m`` is the
+        camera's distance along the rig's x from the left camera (0 for the left, the
+        baseline for the right). A pixel that sees no surface (the sky) is taken far away:
+        its motion is the head's rotation.
         """
-        sim = self.sim
-        half = 0.5e-3 * sim.noise.exposure_ms
-        start = max(t_s - half, 0.0)
-        ends = []
-        for t in (start, start + 2.0 * half):
-            pose = camera_pose(self.scenario, t, sim)
-            ends.append((pose[:3, 3] + offset_m * pose[:3, 0], pose[:3, :3]))
-        # points with no hit (sky) are taken far away: their motion is the head's rotation
         far = np.where(np.isfinite(depth), depth, np.float32(_SKY_DEPTH_M))
         world = [np.float32(origin[k]) + far * dirs[k] for k in range(3)]
         pixels = []
-        for centre, rot in ends:
-            r = rot.astype(np.float32)
+        for t in (t_from, t_to):
+            pose = camera_pose(self.scenario, t, self.sim)
+            centre = pose[:3, 3] + offset_m * pose[:3, 0]
+            r = pose[:3, :3].astype(np.float32)
             rel = [world[k] - np.float32(centre[k]) for k in range(3)]
             cam = [r[0, j] * rel[0] + r[1, j] * rel[1] + r[2, j] * rel[2] for j in range(3)]
-            z = np.maximum(cam[2], np.float32(sim.render.near_m))
+            z = np.maximum(cam[2], np.float32(self.sim.render.near_m))
             pixels.append((self.f * cam[0] / z + self.cx, self.f * cam[1] / z + self.cy))
-        flow_x = pixels[1][0] - pixels[0][0]
-        flow_y = pixels[1][1] - pixels[0][1]
+        return pixels[1][0] - pixels[0][0], pixels[1][1] - pixels[0][1]
+
+    def _motion_blur(
+        self, image: NDArray[np.float32], flow: tuple[NDArray[np.float32], NDArray[np.float32]]
+    ) -> NDArray[np.float32]:
+        """``image`` averaged along each pixel's ``flow`` over the exposure (centred on it),
+        sampled every pixel or less."""
+        flow_x, flow_y = flow
         longest = float(np.sqrt(np.max(flow_x**2 + flow_y**2)))
         samples = int(min(_MAX_BLUR_SAMPLES, max(2, math.ceil(longest) + 1)))
         xx, yy = self.pixel_grid
@@ -533,6 +534,12 @@ class Renderer:
             out += cv2.remap(image, xx + s * flow_x, yy + s * flow_y, cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)
         return out / np.float32(samples)
+
+    def _exposure(self, t_s: float) -> tuple[float, float]:
+        """Walk times of an exposure centred on ``t_s`` (clipped at the walk's start)."""
+        half = 0.5e-3 * self.sim.noise.exposure_ms
+        start = max(t_s - half, 0.0)
+        return start, start + 2.0 * half
 
     def render(self, t_s: float, seed: int) -> RenderedFrame:
         """Render walk time ``t_s``; the same seed gives the same frame."""
@@ -545,10 +552,23 @@ class Renderer:
         hits_r, dirs_r = self.cast(origin_right, rot)
         img_l = self.shade(hits_l, dirs, origin, rot, seed)
         img_r = self.shade(hits_r, dirs_r, origin_right, rot, seed)
+        baseline = sim.rig.baseline_m
+        t_right = t_s + 1e-3 * noise.right_delay_ms
+        if noise.right_delay_ms > 0:
+            # The right camera exposes later: its image at t_right is the one at t_s seen
+            # from where the head has moved to (each pixel fetched from where its scene point
+            # was; the image is band-limited, so resampling it is what the camera would see).
+            flow_x, flow_y = self._flow(t_s, t_right, hits_r.depth, dirs_r, origin_right,
+                                        baseline)
+            xx, yy = self.pixel_grid
+            img_r = np.asarray(cv2.remap(img_r, xx - flow_x, yy - flow_y, cv2.INTER_LINEAR,
+                                         borderMode=cv2.BORDER_REPLICATE), dtype=np.float32)
         if noise.exposure_ms > 0:
-            img_l = self._motion_blur(img_l, t_s, hits_l.depth, dirs, origin, 0.0)
-            img_r = self._motion_blur(img_r, t_s, hits_r.depth, dirs_r, origin_right,
-                                      sim.rig.baseline_m)
+            img_l = self._motion_blur(img_l, self._flow(*self._exposure(t_s), hits_l.depth,
+                                                        dirs, origin, 0.0))
+            img_r = self._motion_blur(img_r, self._flow(*self._exposure(t_right),
+                                                        hits_r.depth, dirs_r, origin_right,
+                                                        baseline))
         if self.right_warp is not None:
             # The turned right camera sees what the aligned one does, resampled through the
             # turn's homography: a real camera's image is band-limited, so that is exact. (Rays

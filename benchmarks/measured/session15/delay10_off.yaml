@@ -1,0 +1,3 @@
+extends: delay10.yaml
+depth:
+  align_rows: false

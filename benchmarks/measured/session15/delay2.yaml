@@ -1,0 +1,4 @@
+extends: ../../../config/sim.yaml
+sim:
+  noise:
+    right_delay_ms: 2.0

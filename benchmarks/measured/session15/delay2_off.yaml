@@ -1,0 +1,3 @@
+extends: delay2.yaml
+depth:
+  align_rows: false

@@ -1,0 +1,3 @@
+extends: delay3.yaml
+depth:
+  align_rows: false

@@ -1,0 +1,3 @@
+extends: delay5.yaml
+depth:
+  align_rows: false
