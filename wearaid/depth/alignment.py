@@ -3,9 +3,9 @@
 Semi-global matching searches along rows only, so it needs the two rectified images' rows to
 agree to a fraction of a pixel. A calibration leaves a residual, and a head-worn rig is knocked
 and flexes after it: the right camera then looks slightly up or down (a pitch about its x axis)
-or is turned about its optical axis (a roll). 0.2 degrees of either (0.86 px of vertical
-disparity at the eyepiece's 246 px focal length) nearly doubles the planes' misclassification
-(measured in docs/notes/session15.md).
+or is turned about its optical axis (a roll). A pitch of 0.2 degrees (0.86 px of vertical
+disparity at the eyepiece's 246 px focal length) raises the planes' misclassification by half,
+0.4 degrees more than triples it (docs/notes/session15.md).
 
 Both are observable in every textured pair, whatever the scene's depth: the baseline is along
 x, so a point's vertical position is the same in both images up to the misalignment, and for a

@@ -9,6 +9,10 @@ tens of milliseconds.
 Shading is Lambertian under a sun and an ambient sky, with soft shadows of out-of-view tree
 crowns and buildings and hard shadows of the scene's own blocks, textures sampled by pixel
 footprint from mip pyramids, vignetting, a darker right camera and independent sensor noise.
+Off by default, a real rig's imperfections: a right camera turned from the calibration
+(``sim.noise.right_misalignment_deg``) or exposing late (``right_delay_ms``), and motion blur
+(``exposure_ms``), each made by resampling the rendered image (through the turn's homography,
+or along each pixel's image motion), as the band-limited image of a real camera would be.
 """
 
 from __future__ import annotations
