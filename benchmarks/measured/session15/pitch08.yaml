@@ -1,0 +1,4 @@
+extends: ../../../config/sim.yaml
+sim:
+  noise:
+    right_misalignment_deg: [0.8, 0.0, 0.0]
