@@ -13,6 +13,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from wearaid.capture.base import StereoCamera, StereoFrame
 from wearaid.capture.registry import open_camera
 from wearaid.config import Config, load_config
@@ -102,4 +104,90 @@ def test_camera_lost_mid_walk_is_announced_retried_and_restored(tmp_path: Path) 
                if t_offline - 0.05 <= e["t"] <= t_restored)  # fmt: skip
     # frames flowed again: the first eyepiece gave 12 frames (one of them the warm-up)
     assert daemon.stats.frames_processed > 12
+    assert daemon.final_summary is not None and daemon.final_summary["degraded_at_end"] == []
+
+
+class KnockedEyepiece(StereoCamera):
+    """The simulated eyepiece whose right camera is knocked 1.5 degrees (a roll) between two
+    frame counts, then seated again: its images are resampled as that camera would see them."""
+
+    def __init__(self, inner: StereoCamera, knocked: range) -> None:
+        import math
+
+        import numpy as np
+
+        self.inner = inner
+        self.knocked = knocked
+        self.frames = 0
+        K = inner.calibration.K1
+        a = math.radians(1.5)
+        roll = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0],
+                         [0.0, 0.0, 1.0]])
+        self.warp = K @ roll @ np.linalg.inv(K)
+
+    @property
+    def calibration(self) -> StereoCalibration:
+        return self.inner.calibration
+
+    def read(self) -> StereoFrame:
+        import dataclasses
+
+        import cv2
+        import numpy as np
+
+        frame = self.inner.read()
+        self.frames += 1
+        if self.frames - 1 not in self.knocked:
+            return frame
+        h, w = frame.right.shape
+        right = np.asarray(cv2.warpPerspective(
+            frame.right, self.warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE), dtype=np.uint8)
+        return dataclasses.replace(frame, right=right)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_a_rig_knocked_mid_walk_goes_offline_and_comes_back_when_seated(tmp_path: Path) -> None:
+    """Knocked at frame 20 and seated again at frame 50, measured every 5 frames and judged on
+    the median of 3: vision goes offline (announced, the belt's pattern, nothing cued from the
+    misaligned depth), and comes back after the seating."""
+    config_path = tmp_path / "wearaid.yaml"
+    config_path.write_text(
+        f"extends: {REPO / 'config' / 'sim.yaml'}\n"
+        "imu: {backend: none}\n"
+        "depth: {align_every_frames: 5, align_history: 3}\n"
+        "sim: {realtime: false}\n"
+        "daemon: {annotate_every_frames: 0}\n",
+        encoding="utf-8",
+    )
+    config = load_config(config_path)
+
+    def opener(cfg: Config) -> StereoCamera:
+        return KnockedEyepiece(open_camera(cfg, scenario="flat_sidewalk", duration_s=6.0),
+                               knocked=range(20, 50))
+
+    out = tmp_path / "out"
+    log = io.StringIO()
+    daemon = Daemon(config, RunOptions(config_path=config_path, out_dir=out),
+                    log_out=JsonLines(log), environ={}, camera_opener=opener)  # fmt: skip
+    assert daemon.run() == 0
+    records = [json.loads(line) for line in log.getvalue().splitlines()]
+    names = [r["event"] for r in records]
+    assert names.count("camera_misaligned") == 1 and names.count("camera_realigned") == 1
+    knocked = next(r for r in records if r["event"] == "camera_misaligned")
+    assert knocked["roll_deg"] == pytest.approx(1.5, abs=0.1)
+    assert names.index("camera_misaligned") < names.index("vision_offline") \
+        < names.index("camera_realigned") < names.index("vision_restored")
+    events = _jsonl(out / "events.jsonl")
+    status = [e["status"] for e in events if e["event"] == "status"]
+    assert status == ["system_ready", "vision_offline", "vision_restored"]
+    t_offline = next(r["t_s"] for r in records if r["event"] == "vision_offline")
+    t_restored = next(r["t_s"] for r in records if r["event"] == "vision_restored")
+    cued = [e for e in events if e["event"] == "cue" and e.get("reason") == "cue"]
+    assert not any(t_offline < e["t_s"] < t_restored for e in cued)
+    belt = _jsonl(out / "belt.jsonl")
+    assert any(all(m == 128 for m in e["motors"]) for e in belt
+               if t_offline - 0.05 <= e["t"] <= t_restored)  # fmt: skip
     assert daemon.final_summary is not None and daemon.final_summary["degraded_at_end"] == []

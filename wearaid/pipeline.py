@@ -37,6 +37,7 @@ class StreamState:
     ground: GroundState
     tracker: TrackerState = field(default_factory=TrackerState)
     alignment: AlignmentState = field(default_factory=AlignmentState)
+    aligned_at: int = -1  # the index of the frame the alignment was last measured on
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,10 @@ def process_frame(
     The frame's result and the stream's new state.
     """
     t0 = time.perf_counter()
-    # the alignment is measured on the stream's first frame and every align_every_frames
-    measure = state.alignment.measured == () or frame.index % config.depth.align_every_frames == 0
+    # the alignment is measured on the stream's first frame, then once align_every_frames
+    # have passed (by index: a daemon that falls behind skips frames)
+    since = frame.index - state.aligned_at
+    measure = state.aligned_at < 0 or not 0 <= since < config.depth.align_every_frames
     depth = depth_stage.process(frame.left, frame.right, alignment=state.alignment,
                                 measure=measure)
     gravity = up if up is not None else frame.up
@@ -109,7 +112,8 @@ def process_frame(
         observations=observations, hazards=hazards, up_source=model.up_source,
         timings_ms=timings,
     )
-    return result, StreamState(ground, tracker, depth.alignment or state.alignment)
+    return result, StreamState(ground, tracker, depth.alignment or state.alignment,
+                               frame.index if measure else state.aligned_at)
 
 
 class Pipeline:
