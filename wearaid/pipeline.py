@@ -89,10 +89,10 @@ def process_frame(
     The frame's result and the stream's new state.
     """
     t0 = time.perf_counter()
-    # the alignment is measured on the stream's first frame, then once align_every_frames
-    # have passed (by index: a daemon that falls behind skips frames)
+    # the alignment is measured on every frame until one measurement succeeds, then once
+    # align_every_frames have passed (by index: a daemon that falls behind skips frames)
     since = frame.index - state.aligned_at
-    measure = state.aligned_at < 0 or not 0 <= since < config.depth.align_every_frames
+    measure = not state.alignment.measured or not 0 <= since < config.depth.align_every_frames
     depth = depth_stage.process(frame.left, frame.right, alignment=state.alignment,
                                 measure=measure)
     gravity = up if up is not None else frame.up
