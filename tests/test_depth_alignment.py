@@ -285,3 +285,29 @@ def test_a_right_camera_exposing_late_sees_the_head_turned() -> None:
                                               abs=0.03)
         assert abs(rows.pitch_deg) < 0.03
     assert max(abs(e) for _, e in shifts) > 0.2  # the head did turn enough to tell
+
+
+def test_a_stream_tries_every_frame_until_a_measurement_succeeds() -> None:
+    """A first frame with nothing to follow (a blank view: no corners) is measured again on
+    the next frame, not align_every_frames later; then the interval counts from the success."""
+    from wearaid.capture.base import StereoFrame
+    from wearaid.pipeline import Pipeline
+
+    sim = _turned(pitch=0.3)
+    config = dataclasses.replace(CONFIG, sim=sim,
+                                 depth=dataclasses.replace(CONFIG.depth, align_every_frames=3))
+    pipeline = Pipeline(rig_calibration(sim), config)
+    renderer = renderer_for(load_scenario("step_up"), sim)
+    blank = np.full((240, 320), 128, dtype=np.uint8)
+    succeeded = []
+    for index in range(6):
+        frame = renderer.render(index / 15.0, 0)
+        left, right = (blank, blank) if index == 0 else (frame.left, frame.right)
+        result = pipeline.process(StereoFrame(left=left, right=right, index=index,
+                                              t_s=index / 15.0, source_t_s=index / 15.0,
+                                              up=frame.up_imu))
+        if result.depth.alignment_measured is not None:
+            succeeded.append(index)
+    assert succeeded == [1, 4]
+    assert pipeline.state.alignment.correction is not None
+    assert pipeline.state.alignment.correction.pitch_deg == pytest.approx(0.3, abs=0.03)
