@@ -7,12 +7,17 @@ frames, as a USB camera does when unplugged; the daemon is given it through its 
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
+import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import cv2
+import numpy as np
 import pytest
 
 from wearaid.capture.base import StereoCamera, StereoFrame
@@ -53,6 +58,16 @@ def _jsonl(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
 
 
+def _run(config: Config, config_path: Path, out: Path,
+         opener: Callable[[Config], StereoCamera]) -> tuple[Daemon, list[dict[str, Any]]]:
+    """The daemon run to the camera's end in process; it and its log's records."""
+    log = io.StringIO()
+    daemon = Daemon(config, RunOptions(config_path=config_path, out_dir=out),
+                    log_out=JsonLines(log), environ={}, camera_opener=opener)  # fmt: skip
+    assert daemon.run() == 0
+    return daemon, [json.loads(line) for line in log.getvalue().splitlines()]
+
+
 def test_camera_lost_mid_walk_is_announced_retried_and_restored(tmp_path: Path) -> None:
     config_path = tmp_path / "wearaid.yaml"
     config_path.write_text(
@@ -76,12 +91,7 @@ def test_camera_lost_mid_walk_is_announced_retried_and_restored(tmp_path: Path) 
         return LooseEyepiece(open_camera(cfg, scenario="box_obstacle", duration_s=1.5), None)
 
     out = tmp_path / "out"
-    log = io.StringIO()
-    daemon = Daemon(config, RunOptions(config_path=config_path, out_dir=out),
-                    log_out=JsonLines(log), environ={}, camera_opener=opener)  # fmt: skip
-    assert daemon.run() == 0
-
-    records = [json.loads(line) for line in log.getvalue().splitlines()]
+    daemon, records = _run(config, config_path, out, opener)
     lost = [r for r in records if r["event"] == "camera_lost"]
     assert [r["attempt"] for r in lost] == [0, 1, 2]
     assert "went away" in lost[0]["error"] and "no such device" in lost[1]["error"]
@@ -112,10 +122,6 @@ class KnockedEyepiece(StereoCamera):
     frame counts, then seated again: its images are resampled as that camera would see them."""
 
     def __init__(self, inner: StereoCamera, knocked: range) -> None:
-        import math
-
-        import numpy as np
-
         self.inner = inner
         self.knocked = knocked
         self.frames = 0
@@ -130,11 +136,6 @@ class KnockedEyepiece(StereoCamera):
         return self.inner.calibration
 
     def read(self) -> StereoFrame:
-        import dataclasses
-
-        import cv2
-        import numpy as np
-
         frame = self.inner.read()
         self.frames += 1
         if self.frames - 1 not in self.knocked:
@@ -169,11 +170,7 @@ def test_a_rig_knocked_mid_walk_goes_offline_and_comes_back_when_seated(tmp_path
                                knocked=range(20, 50))
 
     out = tmp_path / "out"
-    log = io.StringIO()
-    daemon = Daemon(config, RunOptions(config_path=config_path, out_dir=out),
-                    log_out=JsonLines(log), environ={}, camera_opener=opener)  # fmt: skip
-    assert daemon.run() == 0
-    records = [json.loads(line) for line in log.getvalue().splitlines()]
+    daemon, records = _run(config, config_path, out, opener)
     names = [r["event"] for r in records]
     assert names.count("camera_misaligned") == 1 and names.count("camera_realigned") == 1
     knocked = next(r for r in records if r["event"] == "camera_misaligned")
