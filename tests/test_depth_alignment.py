@@ -6,17 +6,30 @@ import dataclasses
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
+import yaml
 from numpy.typing import NDArray
 
+from wearaid.capture.base import StereoFrame
 from wearaid.config import load_config
-from wearaid.depth.alignment import AlignmentState, RowAlignment, update_alignment
+from wearaid.depth.alignment import (
+    AlignmentState,
+    RowAlignment,
+    measure_row_alignment,
+    undo_row_alignment,
+    update_alignment,
+)
 from wearaid.depth.stereo import DepthResult, DepthStage
 from wearaid.errors import ConfigError
+from wearaid.evaluate.depth import _real_pair
+from wearaid.evaluate.planes import evaluate_frames, frame_from_file
+from wearaid.pipeline import Pipeline
 from wearaid.sim.config import SimConfig
 from wearaid.sim.render import RenderedFrame, renderer_for, rig_calibration
-from wearaid.sim.scenario import load_scenario
+from wearaid.sim.scenario import load_scenario, parse_scenario
+from wearaid.sim.walker import camera_pose
 
 CONFIG = load_config(Path(__file__).resolve().parents[1] / "config" / "sim.yaml")
 
@@ -145,9 +158,6 @@ def test_a_rig_turned_beyond_repair_is_reported_and_not_corrected() -> None:
 
 
 def test_a_stream_measures_on_its_first_frame_and_every_align_every_frames() -> None:
-    from wearaid.capture.base import StereoFrame
-    from wearaid.pipeline import Pipeline
-
     sim = _turned(pitch=0.3)
     config = dataclasses.replace(CONFIG, sim=sim,
                                  depth=dataclasses.replace(CONFIG.depth, align_every_frames=3))
@@ -186,11 +196,6 @@ def test_a_real_street_pair_turned_after_calibration_is_measured_and_restored(
     resampled as a right camera pitched 0.15 degrees would see it (1.9 px at f = 719 px):
     the pitch is measured to 0.02 degrees, and undone the matcher's bad pixels are those of the
     pair as given, where the turn had doubled them."""
-    import cv2
-
-    from wearaid.depth.alignment import measure_row_alignment, undo_row_alignment
-    from wearaid.evaluate.depth import _real_pair
-
     kitti = shared_data / "kitti2012_000070"
     if not (kitti / "image_0").is_dir():
         pytest.skip(f"KITTI 000070 not present in {shared_data}")
@@ -225,8 +230,6 @@ def test_a_real_street_pair_turned_after_calibration_is_measured_and_restored(
 def test_eval_planes_reports_and_undoes_a_recorded_pairs_misalignment(tmp_path: Path) -> None:
     """A labelled frame file holding only the pair (as a recording would), its right camera
     pitched 0.3 degrees: `eval planes` measures the turn, undoes it, and says so."""
-    from wearaid.evaluate.planes import evaluate_frames, frame_from_file
-
     sim = _turned(pitch=0.3)
     frame = _render(sim, "curb_up", 1.0)
     path = tmp_path / "recorded.npz"
@@ -253,11 +256,6 @@ def test_a_right_camera_exposing_late_sees_the_head_turned() -> None:
     scans (a walker standing still, turning the head about the vertical). In the camera's
     frame, pitched 30 degrees down, that turn is a yaw (every disparity grows by the focal
     length times it) and a roll (half as large: sin 30 degrees), which the rows show."""
-    import yaml
-
-    from wearaid.sim.scenario import parse_scenario
-    from wearaid.sim.walker import camera_pose
-
     mapping = yaml.safe_load((Path(__file__).resolve().parents[1] / "wearaid" / "sim"
                               / "scenarios" / "curb_up.yaml").read_text(encoding="utf-8"))
     mapping["walk"]["speed_mps"] = 0.0
@@ -290,9 +288,6 @@ def test_a_right_camera_exposing_late_sees_the_head_turned() -> None:
 def test_a_stream_tries_every_frame_until_a_measurement_succeeds() -> None:
     """A first frame with nothing to follow (a blank view: no corners) is measured again on
     the next frame, not align_every_frames later; then the interval counts from the success."""
-    from wearaid.capture.base import StereoFrame
-    from wearaid.pipeline import Pipeline
-
     sim = _turned(pitch=0.3)
     config = dataclasses.replace(CONFIG, sim=sim,
                                  depth=dataclasses.replace(CONFIG.depth, align_every_frames=3))
