@@ -118,6 +118,10 @@ def test_commands_from_many_threads_all_arrive(emulator: EmulatorProcess) -> Non
             t.join()
         assert not errors
         assert link.status().active_mask == 0b1111
+    # the log is read from the emulator by a thread of its own: under load its last lines can
+    # come after the link closes (seen once in a clean clone's CI), so wait for each last value
+    for motor in range(4):
+        assert emulator.wait_for(lambda s, m=motor: s.motors[m] == 100 + m, 2.0) is not None
     log = emulator.log
     for motor in range(4):
         assert motor_values(log, motor)[:10] == [level * 10 + motor for level in range(1, 11)]
