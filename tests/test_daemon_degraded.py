@@ -261,14 +261,12 @@ def test_a_belt_missing_at_start_is_announced_then_opened_when_plugged_in(tmp_pa
     assert status[:1] == ["belt_offline"] and "belt_restored" in status
 
 
-def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Path) -> None:
-    """The right camera rolled 1.5 degrees since calibration (6 px of vertical disparity at
-    the image's sides): the stream measures it on its first frame, the walker is told vision
-    is off in place of "ready", the belt plays the vision-offline pattern, and no hazard is
-    cued from that depth."""
+def _walk_turned(tmp_path: Path, roll_deg: float) -> tuple[list[dict[str, Any]], Path]:
+    """`wearaid run` on a 3 s simulated walk with the right camera rolled ``roll_deg`` from
+    its calibration: the log's records and the output folder."""
     config = tmp_path / "wearaid.yaml"
     config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
-                      "sim:\n  noise:\n    right_misalignment_deg: [0.0, 0.0, 1.5]\n",
+                      f"sim:\n  noise:\n    right_misalignment_deg: [0.0, 0.0, {roll_deg}]\n",
                       encoding="utf-8")
     out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
     done = subprocess.run(
@@ -277,7 +275,28 @@ def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Pat
         stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
-    records = _jsonl(log)
+    return _jsonl(log), out
+
+
+def test_a_camera_turned_within_reach_is_corrected_and_said_in_the_log(tmp_path: Path) -> None:
+    records, out = _walk_turned(tmp_path, 0.5)
+    corrected = [r for r in records if r["event"] == "camera_alignment"]
+    assert len(corrected) == 1 and corrected[0]["corrected"] is True
+    assert corrected[0]["roll_deg"] == pytest.approx(0.5, abs=0.05)
+    assert not any(r["event"] in ("camera_misaligned", "vision_offline") for r in records)
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["degraded_at_end"] == []
+    rows = summary["stereo_rows"]
+    assert rows["corrected"] and not rows["misaligned"] and rows["measurements"] >= 2
+    assert rows["roll_deg"] == pytest.approx(0.5, abs=0.05)
+
+
+def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Path) -> None:
+    """The right camera rolled 1.5 degrees since calibration (6 px of vertical disparity at
+    the image's sides): the stream measures it on its first frame, the walker is told vision
+    is off in place of "ready", the belt plays the vision-offline pattern, and no hazard is
+    cued from that depth."""
+    records, out = _walk_turned(tmp_path, 1.5)
     turned = [r for r in records if r["event"] == "camera_misaligned"]
     assert len(turned) == 1
     assert turned[0]["roll_deg"] == pytest.approx(1.5, abs=0.1)
@@ -294,3 +313,4 @@ def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Pat
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert summary["degraded_at_end"] == ["vision offline", "camera misaligned (recalibrate)"]
     assert summary["frames_processed"] >= 10  # it kept measuring, and did not stop
+    assert summary["stereo_rows"]["misaligned"] and not summary["stereo_rows"]["corrected"]

@@ -48,6 +48,7 @@ from wearaid.cues.player import CueEvent, CuePlayer
 from wearaid.daemon.grabber import CameraEvent, CameraState, FrameGrabber
 from wearaid.daemon.logs import JsonLines, Log
 from wearaid.daemon.notify import Notifier
+from wearaid.depth.alignment import AlignmentState
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.errors import ConfigError, DataError, DeviceError
 from wearaid.hazards.types import Hazard
@@ -267,6 +268,8 @@ class Daemon:
         self._vision = _Health.OFFLINE
         self._vision_announced = False
         self._misaligned = False  # the pair's rows are beyond repair: its depth is not used
+        self._corrected = False  # the pair's rows are being corrected (a turned right camera)
+        self._alignment: AlignmentState | None = None  # the stream's, latest
         self._camera_ended = False
         self._last_frame_s: float | None = None
         self._stream_started_s = -math.inf
@@ -586,6 +589,14 @@ class Daemon:
         matches, and so every hazard or its absence, are not to be trusted), and comes back
         once a measurement finds them within reach again."""
         alignment = result.depth.alignment
+        if alignment is not None:
+            self._alignment = alignment
+            corrected = alignment.correction is not None
+            if corrected != self._corrected and alignment.estimate is not None:
+                self._corrected = corrected
+                self.log.info("camera_alignment", corrected=corrected,
+                              pitch_deg=round(alignment.estimate.pitch_deg, 3),
+                              roll_deg=round(alignment.estimate.roll_deg, 3))
         misaligned = alignment is not None and alignment.misaligned
         if misaligned == self._misaligned:
             return
@@ -1050,7 +1061,26 @@ class Daemon:
             "annotated_frames": s.annotated,
             "annotate_skipped": s.annotate_skipped,
             "degraded_at_end": self._degraded(),
+            "stereo_rows": _alignment_record(self._alignment),
         }  # fmt: skip
+
+
+def _alignment_record(state: AlignmentState | None) -> dict[str, Any] | None:
+    """The stream's row alignment for summary.json (None: never measured)."""
+    if state is None or state.estimate is None:
+        return None
+    return {"pitch_deg": round(state.estimate.pitch_deg, 3),
+            "roll_deg": round(state.estimate.roll_deg, 3), "measurements": len(state.measured),
+            "corrected": state.correction is not None, "misaligned": state.misaligned}
+
+
+def _alignment_text(record: dict[str, Any] | None) -> str:
+    if record is None:
+        return "not measured"
+    what = ("beyond repair" if record["misaligned"] else
+            "corrected" if record["corrected"] else "aligned")
+    return (f"{what} (right camera pitch {record['pitch_deg']:+.2f}, roll "
+            f"{record['roll_deg']:+.2f} deg)")
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -1077,6 +1107,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("frames skipped by source", str(summary["frames_skipped_by_source"])),
         ("bad frames", str(summary["bad_frames"])),
         ("degraded at end", ", ".join(summary["degraded_at_end"]) or "no"),
+        ("stereo rows", _alignment_text(summary.get("stereo_rows"))),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
