@@ -267,9 +267,7 @@ class Daemon:
         self._pipeline: Pipeline | None = None
         self._vision = _Health.OFFLINE
         self._vision_announced = False
-        self._misaligned = False  # the pair's rows are beyond repair: its depth is not used
-        self._corrected = False  # the pair's rows are being corrected (a turned right camera)
-        self._alignment: AlignmentState | None = None  # the stream's, latest
+        self._alignment: AlignmentState | None = None  # the stream's pair's rows, latest
         self._camera_ended = False
         self._last_frame_s: float | None = None
         self._stream_started_s = -math.inf
@@ -584,25 +582,28 @@ class Daemon:
         if self._writer is not None and frame.index % self.config.daemon.annotate_every_frames == 0:
             self._writer.add(result)
 
+    @property
+    def _misaligned(self) -> bool:
+        """The pair's rows are beyond repair: its depth is not used."""
+        return self._alignment is not None and self._alignment.misaligned
+
     def _check_alignment(self, result: FrameResult, now: float) -> None:
         """Vision goes offline while the pair's rows are misaligned beyond correction (its
         matches, and so every hazard or its absence, are not to be trusted), and comes back
         once a measurement finds them within reach again."""
         alignment = result.depth.alignment
-        if alignment is not None:
-            self._alignment = alignment
-            corrected = alignment.correction is not None
-            if corrected != self._corrected and alignment.estimate is not None:
-                self._corrected = corrected
-                self.log.info("camera_alignment", corrected=corrected,
-                              pitch_deg=round(alignment.estimate.pitch_deg, 3),
-                              roll_deg=round(alignment.estimate.roll_deg, 3))
-        misaligned = alignment is not None and alignment.misaligned
-        if misaligned == self._misaligned:
+        if alignment is None:
             return
-        self._misaligned = misaligned
-        if misaligned and alignment is not None and alignment.estimate is not None:
-            turn = alignment.estimate
+        was_corrected = self._alignment is not None and self._alignment.correction is not None
+        was_misaligned = self._misaligned
+        self._alignment = alignment
+        turn = alignment.estimate
+        if turn is not None and (alignment.correction is not None) != was_corrected:
+            self.log.info("camera_alignment", corrected=not was_corrected,
+                          pitch_deg=round(turn.pitch_deg, 3), roll_deg=round(turn.roll_deg, 3))
+        if alignment.misaligned == was_misaligned:
+            return
+        if turn is not None and alignment.misaligned:
             reason = (f"camera misaligned: the right camera is turned {turn.pitch_deg:+.2f} deg "
                       f"(pitch) and {turn.roll_deg:+.2f} deg (roll) from its calibration, "
                       f"beyond depth.align_max_deg {self.config.depth.align_max_deg}; "

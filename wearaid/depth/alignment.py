@@ -112,14 +112,23 @@ def measure_row_alignment(
                         spread)
 
 
+def camera_turn(pitch_deg: float, roll_deg: float, yaw_deg: float = 0.0) -> NDArray[np.float64]:
+    """The rotation of a camera turned about its own x (``pitch``), y (``yaw``) and optical
+    (``roll``) axes, in that order: its axes' directions in the frame it was turned from."""
+    cp, sp = math.cos(math.radians(pitch_deg)), math.sin(math.radians(pitch_deg))
+    cy, sy = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    cr, sr = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+    about_x = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
+    about_y = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    about_z = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(about_z @ about_y @ about_x, dtype=np.float64)
+
+
 def undo_row_alignment(
     right: NDArray[np.uint8], alignment: RowAlignment, K: NDArray[np.float64]
 ) -> NDArray[np.uint8]:
     """The right image as a right camera without ``alignment``'s turn would have seen it."""
-    p, r = math.radians(alignment.pitch_deg), math.radians(alignment.roll_deg)
-    cp, sp, cr, sr = math.cos(p), math.sin(p), math.cos(r), math.sin(r)
-    turn = (np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
-            @ np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]]))
+    turn = camera_turn(alignment.pitch_deg, alignment.roll_deg)
     # an ideal pixel u sees direction K^-1 u; the turned camera sees it at K turn^T K^-1 u
     ideal_to_actual = K @ turn.T @ np.linalg.inv(K)
     height, width = right.shape

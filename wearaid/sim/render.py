@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wearaid.capture.base import LABEL_NONE
+from wearaid.depth.alignment import camera_turn
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.sim.config import SimConfig
 from wearaid.sim.geometry import Face, Scene
@@ -194,12 +195,10 @@ class Renderer:
         self.pixel_grid = (xx, yy)
         r2 = ((xx - self.cx) ** 2 + (yy - self.cy) ** 2) / (self.cx**2 + self.cy**2)
         self.vignette = (1.0 - sim.noise.vignetting * r2).astype(np.float32)
-        pitch, yaw, roll = (math.radians(a) for a in sim.noise.right_misalignment_deg)
-        #: the right camera's axes in the left camera's frame (the calibration assumes I)
-        self.right_from_left = _rotation_z(roll) @ _rotation_y(yaw) @ _rotation_x(pitch)
+        pitch, yaw, roll = sim.noise.right_misalignment_deg
         #: the turned right camera's pixel -> the aligned one's (K turn K^-1), None if aligned
         self.right_warp = (None if not any(sim.noise.right_misalignment_deg) else
-                           K @ self.right_from_left @ np.linalg.inv(K))
+                           K @ camera_turn(pitch, roll, yaw) @ np.linalg.inv(K))
 
     # -- geometry -------------------------------------------------------------------------
 
@@ -729,17 +728,3 @@ def render_frame(scenario: Scenario, t_s: float, sim: SimConfig, seed: int) -> R
     """
     return renderer_for(scenario, sim).render(t_s, seed)
 
-
-def _rotation_x(a: float) -> NDArray[np.float64]:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rotation_y(a: float) -> NDArray[np.float64]:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rotation_z(a: float) -> NDArray[np.float64]:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
