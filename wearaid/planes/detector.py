@@ -28,7 +28,14 @@ from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_OTHER, LABE
 from wearaid.errors import DataError
 from wearaid.planes import _kernels
 from wearaid.planes.config import ClusterConfig, PlanesConfig
-from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch, valid_points
+from wearaid.planes.geometry import (
+    body_rotation,
+    gather,
+    to_body,
+    unit,
+    up_from_pitch,
+    valid_points,
+)
 from wearaid.planes.risers import plateau_risers, render_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
@@ -564,7 +571,7 @@ def _refined_up(
         return up
     # Some thousands of the near ground's points fix its plane: stride down to about that.
     idx = np.flatnonzero(mask)
-    p = points.reshape(-1, 3)[idx[:: max(1, len(idx) // cfg.up_fit_points)]].astype(np.float64)
+    p = gather(points, idx[:: max(1, len(idx) // cfg.up_fit_points)]).astype(np.float64)
     design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
     abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
     return _level_as_up(abc, up, anchor, _span(p[:, 2]) < cfg.up_min_span_m, cfg)
@@ -596,7 +603,7 @@ def _clear_of_risers(
     idx = np.flatnonzero(point_plane.reshape(-1) >= 0)
     idx = idx[:: max(1, len(idx) // (4 * cfg.up_fit_points))]
     pid_of = point_plane.reshape(-1)[idx]
-    pts = points.reshape(-1, 3)[idx]
+    pts = gather(points, idx)
     height = pts @ up.astype(np.float32)
     on_ground = pid_of == ground
     if on_ground.sum() < 10:
@@ -768,7 +775,7 @@ def _ground_noise(
         return out
     sel = np.isin(segs.seg_img, candidates)
     sid = segs.seg_img[sel]
-    height = segs.camera_height_m + points[sel] @ up.astype(np.float32)
+    height = segs.camera_height_m + gather(points, sel) @ up.astype(np.float32)
     order = np.lexsort((height, sid))  # by segment, then height
     ids, starts, counts = np.unique(sid[order], return_index=True, return_counts=True)
     ranked = height[order]
@@ -915,7 +922,7 @@ def detect_planes(
     def planes_below(ids: NDArray[np.int64]) -> NDArray[np.bool_]:
         on = np.isin(point_plane, ids)
         which = np.searchsorted(ids, point_plane[on])
-        depth = np.bincount(which, weights=-(points[on] @ up_vec.astype(np.float32)),
+        depth = np.bincount(which, weights=-(gather(points, on) @ up_vec.astype(np.float32)),
                             minlength=len(ids))
         below: NDArray[np.bool_] = depth > deep * np.maximum(
             np.bincount(which, minlength=len(ids)), 1)

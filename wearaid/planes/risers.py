@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
 from wearaid.planes import _kernels
 from wearaid.planes.config import RiserConfig
+from wearaid.planes.geometry import gather
 
 if TYPE_CHECKING:
     from wearaid.planes.detector import Plane
@@ -71,7 +72,7 @@ def render_risers(
     # A level's height is the median of its points' (a centroid or a least-squares fit is
     # pulled toward the other level by the smeared riser points the level took).
     in_group = group_img >= 0
-    group_of, heights = group_img[in_group], points[in_group] @ rot[1]
+    group_of, heights = group_img[in_group], gather(points, in_group) @ rot[1]
     by_group = np.argsort(group_of, kind="stable")
     starts = np.searchsorted(group_of[by_group], np.arange(len(level_planes) + 1))
     level_h = np.array([float(np.nanmedian(heights[by_group[starts[g]:starts[g + 1]]]))
@@ -429,7 +430,7 @@ def plateau_risers(
     # its riser rows are found again below, the rest is tread.
     idx = np.flatnonzero(slumped[seg_img] & (labels == LABEL_VERTICAL))
     if len(idx):
-        p = points.reshape(-1, 3)[idx]  # only those pixels: the whole cloud is 77k points
+        p = gather(points, idx)  # only those pixels: the whole cloud is 77k points
         with np.errstate(invalid="ignore"):
             reached = ((p[:, 2] <= cfg.plateau_max_depth_m)
                        & (p @ rotation[1].astype(np.float32) < -cfg.plateau_min_below_camera_m))
