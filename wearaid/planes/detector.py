@@ -27,15 +27,9 @@ from numpy.typing import NDArray
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.errors import DataError
 from wearaid.planes import _kernels
+from wearaid.planes.arrays import gather, median, percentiles
 from wearaid.planes.config import ClusterConfig, PlanesConfig
-from wearaid.planes.geometry import (
-    body_rotation,
-    gather,
-    to_body,
-    unit,
-    up_from_pitch,
-    valid_points,
-)
+from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch, valid_points
 from wearaid.planes.risers import plateau_risers, render_risers
 from wearaid.planes.tensor_voting import tensor_vote
 from wearaid.planes.voxels import (
@@ -524,7 +518,7 @@ def _span(depth: NDArray[np.floating]) -> float:
     """How far a level reaches in depth: 5th to 95th percentile (0 when empty)."""
     if not len(depth):
         return 0.0
-    lo, hi = np.percentile(depth, [5, 95])
+    lo, hi = percentiles(depth, [5.0, 95.0])
     return float(hi - lo)
 
 
@@ -608,18 +602,18 @@ def _clear_of_risers(
     on_ground = pid_of == ground
     if on_ground.sum() < 10:
         return mask, False
-    g_near, g_far = (float(v) for v in np.percentile(pts[on_ground, 2], [5.0, 95.0]))
-    g_h = float(np.median(height[on_ground]))
+    g_near, g_far = (float(v) for v in percentiles(pts[on_ground, 2], [5.0, 95.0]))
+    g_h = median(height[on_ground])
     step_up_at, step_below_to = np.inf, -np.inf
     lo, hi = cfg.step_rise_m
     for pid in level:
         sel = pid_of == pid
         if pid == ground or sel.sum() < 10:
             continue
-        rise = float(np.median(height[sel])) - g_h
+        rise = median(height[sel]) - g_h
         z = pts[sel, 2]
         if lo <= rise <= hi:
-            z_near = float(np.percentile(z, 5.0))
+            z_near = float(percentiles(z, [5.0])[0])
             if abs(z_near - g_far) <= 0.5:
                 step_up_at = min(step_up_at, z_near)  # a step up beyond the ground
         elif lo <= -rise <= hi:
@@ -627,7 +621,7 @@ def _clear_of_risers(
             # offset vote may have merged far parts into it: curb_up's walkway, 1.9-5.2 m).
             before = z[z <= g_near + 0.1]
             if len(before) >= 10:
-                z_far = float(np.percentile(before, 95.0))
+                z_far = float(percentiles(before, [95.0])[0])
                 if g_near - z_far <= 0.5:
                     step_below_to = max(step_below_to, z_far)
     after_step = bool(np.isfinite(step_below_to))

@@ -37,19 +37,6 @@ def valid_points(points: NDArray[np.float32]) -> NDArray[np.bool_]:
     return valid
 
 
-def gather(
-    points: NDArray[np.float32], where: NDArray[np.bool_] | NDArray[np.intp]
-) -> NDArray[np.float32]:
-    """(N, 3) the points of an organized cloud at ``where``: an (H, W) mask, or flat pixel
-    indices, in their order.
-
-    The same as ``points[mask]`` or ``points.reshape(-1, 3)[idx]``, whose fancy indexing of
-    3-vectors is 6-9x slower than ``np.take`` (half a 320x240 cloud: 1.8 against 0.2 ms).
-    """
-    idx = np.flatnonzero(where) if where.dtype == np.bool_ else where
-    return np.take(points.reshape(-1, 3), idx, axis=0)
-
-
 def up_from_pitch(pitch_deg: float) -> NDArray[np.float64]:
     """The up vector in the camera frame of a level camera pitched down by ``pitch_deg``."""
     p = math.radians(pitch_deg)

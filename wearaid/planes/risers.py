@@ -34,8 +34,8 @@ from numpy.typing import NDArray
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
 from wearaid.planes import _kernels
+from wearaid.planes.arrays import gather, median, percentiles
 from wearaid.planes.config import RiserConfig
-from wearaid.planes.geometry import gather
 
 if TYPE_CHECKING:
     from wearaid.planes.detector import Plane
@@ -70,12 +70,13 @@ def render_risers(
         return labels
     rot = rotation.astype(np.float32)
     # A level's height is the median of its points' (a centroid or a least-squares fit is
-    # pulled toward the other level by the smeared riser points the level took).
+    # pulled toward the other level by the smeared riser points the level took). A segment's
+    # points are all finite: only those are assigned to planes.
     in_group = group_img >= 0
     group_of, heights = group_img[in_group], gather(points, in_group) @ rot[1]
     by_group = np.argsort(group_of, kind="stable")
     starts = np.searchsorted(group_of[by_group], np.arange(len(level_planes) + 1))
-    level_h = np.array([float(np.nanmedian(heights[by_group[starts[g]:starts[g + 1]]]))
+    level_h = np.array([median(heights[by_group[starts[g]:starts[g + 1]]])
                         + camera_height_m for g in levels])
     step_of: dict[int, int] = {}  # each level of a regular flight: its step
     flight_h = np.zeros(0)  # and each step's height
@@ -181,7 +182,7 @@ def render_risers(
         out[sub] = block
     if model is not None and cfg.flight_extend_steps >= 0:
         faces_x = np.concatenate([f.dx for f in faces if f.k_a is not None])
-        x_lo, x_hi = (float(v) for v in np.percentile(faces_x, [2.0, 98.0]))
+        x_lo, x_hi = (float(v) for v in percentiles(faces_x, [2.0, 98.0]))
         out = _render_flight(points, out, seg_img, planes, rot, camera_height_m, model,
                              flight_h, (x_lo, x_hi), cfg)
     return out
@@ -317,7 +318,7 @@ def _faces_off(single: list[_Face], model: tuple[float, float, float]) -> NDArra
     z0, run, slope = model
     off = []
     for f in single:
-        x_mid = float(np.median(f.dx))
+        x_mid = median(f.dx)
         own = f.fit[0] + f.fit[1] * x_mid
         off.append(abs(own - (z0 + run * ((f.k_a or 0) + 1) + slope * x_mid)))
     return np.array(off)
@@ -383,7 +384,7 @@ def _robust_lstsq(design: NDArray[np.float64], z: NDArray[np.float64]) -> NDArra
     remain."""
     coef = np.linalg.lstsq(design, z, rcond=None)[0]
     res = z - design @ coef
-    mad = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+    mad = 1.4826 * median(np.abs(res - median(res)))
     keep = np.abs(res) <= max(2.5 * mad, 0.01)
     if keep.sum() >= 3 and not keep.all() and np.ptp(design[keep, -1]) >= 1e-3:
         coef = np.linalg.lstsq(design[keep], z[keep], rcond=None)[0]

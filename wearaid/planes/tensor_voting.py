@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from wearaid.planes import _kernels
+from wearaid.planes.arrays import median
 from wearaid.planes.config import TensorVotingConfig
 
 
@@ -113,8 +114,8 @@ def tensor_vote(
         stick = (eigval[:, 0] - eigval[:, 1]) > 1e-12
     surface = eigval[:, 0] - eigval[:, 1]
     junction = eigval[:, 1] - eigval[:, 2]
-    median = float(np.median(surface[stick])) if np.any(stick) else 0.0
-    outlier = surface < config.outlier_saliency * median
+    typical = median(surface[stick]) if np.any(stick) else 0.0
+    outlier = surface < config.outlier_saliency * typical
     return VotedNormals(
         normals=current,
         surface_saliency=surface,
