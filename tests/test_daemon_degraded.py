@@ -261,13 +261,15 @@ def test_a_belt_missing_at_start_is_announced_then_opened_when_plugged_in(tmp_pa
     assert status[:1] == ["belt_offline"] and "belt_restored" in status
 
 
-def _walk_turned(tmp_path: Path, roll_deg: float) -> tuple[list[dict[str, Any]], Path]:
-    """`wearaid run` on a 3 s simulated walk with the right camera rolled ``roll_deg`` from
-    its calibration: the log's records and the output folder."""
+def _walk_turned(tmp_path: Path, roll_deg: float, yaw_deg: float = 0.0,
+                 more: str = "") -> tuple[list[dict[str, Any]], Path]:
+    """`wearaid run` on a 3 s simulated walk with the right camera rolled ``roll_deg`` and
+    yawed ``yaw_deg`` from its calibration (``more``: YAML appended to the config): the log's
+    records and the output folder."""
     config = tmp_path / "wearaid.yaml"
     config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
-                      f"sim:\n  noise:\n    right_misalignment_deg: [0.0, 0.0, {roll_deg}]\n",
-                      encoding="utf-8")
+                      f"sim:\n  noise:\n    right_misalignment_deg: [0.0, {yaw_deg}, "
+                      f"{roll_deg}]\n{more}", encoding="utf-8")
     out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
     done = subprocess.run(
         [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",
@@ -289,6 +291,26 @@ def test_a_camera_turned_within_reach_is_corrected_and_said_in_the_log(tmp_path:
     rows = summary["stereo_rows"]
     assert rows["corrected"] and not rows["misaligned"] and rows["measurements"] >= 2
     assert rows["roll_deg"] == pytest.approx(0.5, abs=0.05)
+    # the roll corrected, nothing is left for the disparity: no offset beyond its bound
+    assert not any(r["event"] == "disparity_offset" for r in records)
+    assert summary["disparity_offset"] is None or not summary["disparity_offset"]["drifted"]
+
+
+def test_a_camera_yawed_since_calibration_is_read_off_the_ground_and_logged(
+    tmp_path: Path,
+) -> None:
+    """A right camera yawed 0.4 degrees adds 1.72 px to every disparity, which rows cannot
+    show: the stream reads it off its ground against the IMU's gravity and the daemon logs it
+    (and says it in the summary), while the walk goes on undegraded."""
+    records, out = _walk_turned(tmp_path, 0.0, yaw_deg=0.4,
+                                more="depth:\n  offset_min_frames: 15\n")
+    logged = [r for r in records if r["event"] == "disparity_offset"]
+    assert len(logged) == 1 and logged[0]["level"] == "warning"
+    assert logged[0]["offset_px"] == pytest.approx(1.72, abs=0.6)
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    offset = summary["disparity_offset"]
+    assert offset["drifted"] and offset["offset_px"] == pytest.approx(1.72, abs=0.6)
+    assert offset["frames"] >= 15 and summary["degraded_at_end"] == []
 
 
 def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Path) -> None:

@@ -18,6 +18,7 @@ from wearaid.capture.base import StereoFrame
 from wearaid.config import Config
 from wearaid.depth.alignment import AlignmentState
 from wearaid.depth.calibration import StereoCalibration
+from wearaid.depth.offset import OffsetState, ground_offset_px, update_offset
 from wearaid.depth.stereo import DepthResult, DepthStage
 from wearaid.hazards.rules import GroundState, Observation, detect_hazards
 from wearaid.hazards.tracking import TrackerState, update_tracks
@@ -31,13 +32,14 @@ STAGES = ("rectify", "align", "disparity", "cloud", "normals", "tensor_voting", 
 
 @dataclass(frozen=True)
 class StreamState:
-    """What lives across frames: the tracked ground, the hazard tracks and the pair's row
-    alignment."""
+    """What lives across frames: the tracked ground, the hazard tracks, the pair's row
+    alignment and its disparity offset."""
 
     ground: GroundState
     tracker: TrackerState = field(default_factory=TrackerState)
     alignment: AlignmentState = field(default_factory=AlignmentState)
     aligned_at: int = -1  # the index of the frame the alignment was last measured on
+    offset: OffsetState = field(default_factory=OffsetState)
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class FrameResult:
     observations : this frame's hazards before tracking
     hazards : the confirmed, tracked hazards to report now
     up_source : where the up vector came from ("imu" or "estimated")
+    offset : the stream's disparity offset after this frame (read where the IMU gave the up)
     timings_ms : per stage (see STAGES) and "total"
     """
 
@@ -64,6 +67,7 @@ class FrameResult:
     hazards: list[Hazard]
     up_source: str
     timings_ms: dict[str, float]
+    offset: OffsetState = field(default_factory=OffsetState)
 
 
 def initial_state(config: Config) -> StreamState:
@@ -104,16 +108,36 @@ def process_frame(
                                           depth.K)
     tracker, hazards = update_tracks(state.tracker, observations, frame.source_t_s,
                                      config.hazards.tracking)
+    offset = _read_offset(state.offset, model, gravity, depth, config)
     t2 = time.perf_counter()
     timings = {**depth.timings_ms, **model.timings_ms, "hazards": (t2 - t1) * 1e3,
                "total": (t2 - t0) * 1e3}
     result = FrameResult(
         index=frame.index, t_s=frame.t_s, source_t_s=frame.source_t_s, depth=depth, model=model,
         observations=observations, hazards=hazards, up_source=model.up_source,
-        timings_ms=timings,
+        timings_ms=timings, offset=offset,
     )
     return result, StreamState(ground, tracker, depth.alignment or state.alignment,
-                               frame.index if measure else state.aligned_at)
+                               frame.index if measure else state.aligned_at, offset)
+
+
+def _read_offset(
+    state: OffsetState, model: PlanarModel, gravity: NDArray[np.float64] | None,
+    depth: DepthResult, config: Config,
+) -> OffsetState:
+    """The stream's disparity offset after one more frame: read off its ground where an IMU
+    gave the up (the model's own up follows the ground, so against it there is nothing to
+    read) and the ground is large enough."""
+    if not config.depth.offset_check or gravity is None or model.up_source != "imu" \
+            or model.ground_id < 0:
+        return state
+    ground = model.planes[model.ground_id]
+    if ground.n_points < config.depth.offset_min_ground_points:
+        return state
+    up = np.asarray(gravity, dtype=np.float64) / float(np.linalg.norm(gravity))
+    reading = ground_offset_px(ground.normal, ground.offset, up,
+                               float(depth.K[0, 0]) * depth.baseline_m)
+    return update_offset(state, reading, config.depth)
 
 
 class Pipeline:

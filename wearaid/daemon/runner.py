@@ -50,6 +50,7 @@ from wearaid.daemon.logs import JsonLines, Log
 from wearaid.daemon.notify import Notifier
 from wearaid.depth.alignment import AlignmentState
 from wearaid.depth.calibration import StereoCalibration
+from wearaid.depth.offset import OffsetState
 from wearaid.errors import ConfigError, DataError, DeviceError
 from wearaid.hazards.types import Hazard
 from wearaid.pipeline import STAGES, FrameResult, Pipeline
@@ -268,6 +269,7 @@ class Daemon:
         self._vision = _Health.OFFLINE
         self._vision_announced = False
         self._alignment: AlignmentState | None = None  # the stream's pair's rows, latest
+        self._offset = OffsetState()  # the stream's disparity offset, latest
         self._camera_ended = False
         self._last_frame_s: float | None = None
         self._stream_started_s = -math.inf
@@ -550,6 +552,7 @@ class Daemon:
         done_s = time.monotonic()
         self._last_frame_s = done_s
         self._check_alignment(result, done_s)
+        self._check_offset(result)
         if (
             self._vision is not _Health.OK
             and not self._misaligned
@@ -614,6 +617,24 @@ class Daemon:
                                      "again every depth.align_every_frames frames")
         else:
             self.log.info("camera_realigned")
+
+    def _check_offset(self, result: FrameResult) -> None:
+        """Log when the disparity offset read off the ground goes beyond
+        ``depth.offset_max_px`` or back within it. Only logged: a long slope reads as an offset
+        too, and the depth is neither corrected nor distrusted for it."""
+        before, offset = self._offset, result.offset
+        self._offset = offset
+        if offset.estimate is None or offset.drifted == before.drifted:
+            return
+        if offset.drifted:
+            self.log.warning("disparity_offset", offset_px=round(offset.estimate, 3),
+                             frames=len(offset.measured),
+                             note="the ground disagrees with the IMU's gravity as a right "
+                             "camera yawed since calibration would make it (or a long "
+                             "slope): depth farther out is biased; recalibrate the eyepiece "
+                             "if it persists")
+        else:
+            self.log.info("disparity_offset_within", offset_px=round(offset.estimate, 3))
 
     def _cue(self, hazards: list[Hazard], frame: StereoFrame) -> None:
         if self._player is None or self._audio is not _Health.OK:
@@ -1063,6 +1084,7 @@ class Daemon:
             "annotate_skipped": s.annotate_skipped,
             "degraded_at_end": self._degraded(),
             "stereo_rows": _alignment_record(self._alignment),
+            "disparity_offset": _offset_record(self._offset, self.config.depth.offset_max_px),
         }  # fmt: skip
 
 
@@ -1073,6 +1095,23 @@ def _alignment_record(state: AlignmentState | None) -> dict[str, Any] | None:
     return {"pitch_deg": round(state.estimate.pitch_deg, 3),
             "roll_deg": round(state.estimate.roll_deg, 3), "measurements": len(state.measured),
             "corrected": state.correction is not None, "misaligned": state.misaligned}
+
+
+def _offset_record(state: OffsetState, max_px: float) -> dict[str, Any] | None:
+    """The stream's disparity offset for summary.json (None: not read, or not yet)."""
+    if state.estimate is None:
+        return None
+    return {"offset_px": round(state.estimate, 3), "frames": len(state.measured),
+            "drifted": state.drifted, "max_px": max_px}
+
+
+def _offset_text(record: dict[str, Any] | None) -> str:
+    if record is None:
+        return "not read (no IMU, or too few frames)"
+    verdict = (f"beyond {record['max_px']:g} px: recalibrate if it persists"
+               if record["drifted"] else "within bounds")
+    return (f"offset {record['offset_px']:+.2f} px read off the ground over "
+            f"{record['frames']} frames, {verdict}")
 
 
 def _alignment_text(record: dict[str, Any] | None) -> str:
@@ -1109,6 +1148,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("bad frames", str(summary["bad_frames"])),
         ("degraded at end", ", ".join(summary["degraded_at_end"]) or "no"),
         ("stereo rows", _alignment_text(summary.get("stereo_rows"))),
+        ("stereo disparity", _offset_text(summary.get("disparity_offset"))),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)

@@ -117,6 +117,28 @@ class DepthConfig:
         1.0, help="a misalignment beyond this (pitch or roll) is not corrected: the rig is "
         "reported misaligned and its depth is not trusted", unit="deg", min=0.0, max=10.0,
     )
+    offset_check: bool = param(
+        True, help="a stream reads the pair's disparity offset (a right camera yawed since "
+        "calibration, which rows cannot show) off its ground against the IMU's gravity, and "
+        "reports it (wearaid/depth/offset.py); it is not undone"
+    )
+    offset_history: int = param(
+        90, help="the reported offset is the median of this many latest frames' readings (a "
+        "frame's reading spreads by half a pixel or more)", unit="frames", min=1, max=100000,
+    )
+    offset_min_frames: int = param(
+        30, help="no offset is reported before this many frames have given a reading",
+        unit="frames", min=1, max=100000,
+    )
+    offset_min_ground_points: int = param(
+        3000, help="a frame gives a reading when its ground plane has this many points",
+        min=10, max=10000000,
+    )
+    offset_max_px: float = param(
+        1.0, help="an offset beyond this is logged as a drift to recalibrate (0.23 deg of yaw "
+        "at 320 px; the simulated walks, unturned, read -0.2 to +0.5 px, the ramp the most)",
+        unit="px", min=0.0, max=100.0,
+    )
     min_range_m: float = param(
         0.3, help="points nearer than this are dropped", unit="m", min=0.0, max=10.0
     )

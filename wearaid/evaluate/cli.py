@@ -207,13 +207,20 @@ def _eval_hazards(args: argparse.Namespace) -> int:
                  for p in report.get("per_seed", [])]
         rows.append({"name": "overall", **report["overall"]})
         table = [[s["name"]] + [_fmt(s[k], 2) for k in keys]
-                 + [" ".join(s.get("missed", [])) or "-"] for s in rows]
+                 + [_offset_text(s.get("disparity_offset_px")),
+                    " ".join(s.get("missed", [])) or "-"] for s in rows]
         print_table(["scenario", "recall", "precision", "FA/min", "first m", "dist err m",
-                     "bear err deg", "height err m", "stairs ok", "missed"], table)
+                     "bear err deg", "height err m", "stairs ok", "offset px", "missed"],
+                    table)
         o = report["overall"]
         print(f"missed falls: {o['missed_falls']}; steps first reported at >= "
               f"{_fmt(o['steps_first_detection_min_m'], 2)} m; false alarms on hazard-free "
               f"walks: {_fmt(o.get('hazard_free_false_alarms_per_min', float('nan')), 2)}/min")
+        drifted = [r["name"] for r in rows if r.get("disparity_offset_px") is not None
+                   and abs(r["disparity_offset_px"]) > config.depth.offset_max_px]
+        print("offset px: the disparity offset each walk's stream read off its ground at the "
+              f"end (depth.offset_*); beyond {config.depth.offset_max_px:g} px: "
+              f"{', '.join(drifted) or 'none'}")
     for fr in frame_reports:
         print(f"{fr['name']}:")
         print_table(["type", "distance m", "bearing deg", "height m", "steps", "riser m",
@@ -224,6 +231,10 @@ def _eval_hazards(args: argparse.Namespace) -> int:
                       _fmt(h["tread_m"] if h["tread_m"] is not None else float("nan"))]
                      for h in fr["hazards"]])
     return 0
+
+
+def _offset_text(offset_px: float | None) -> str:
+    return "-" if offset_px is None else f"{offset_px:+.2f}"
 
 
 def _import_kinect(args: argparse.Namespace) -> int:

@@ -169,6 +169,7 @@ def evaluate_walk(
     min_distance = [math.inf] * len(scenario.expect)
     ms: list[float] = []
     t_last = 0.0
+    offset_px: float | None = None  # the stream's disparity offset at the walk's end
     camera: Any
     if recording is not None:
         camera = open_replay_camera(config, path=recording, realtime=False)
@@ -189,6 +190,7 @@ def evaluate_walk(
                 sample = imu.read()
             result = pipeline.process(frame, sample.up if sample is not None else None)
             ms.append(result.timings_ms["total"])
+            offset_px = result.offset.estimate
             expected = expected_hazards_at(scenario, frame.source_t_s, config.sim)
             for i, e in enumerate(expected):
                 min_distance[i] = min(min_distance[i], e.distance_m)
@@ -214,6 +216,7 @@ def evaluate_walk(
     ]
     measures["frames"] = len(ms)
     measures["median_ms"] = _median(ms)
+    measures["disparity_offset_px"] = offset_px
     raw = {"types": types, "min_distance": min_distance, "matches": matches, "tracks": tracks,
            "minutes": minutes, "name": scenario.name}
     return measures, raw
