@@ -15,8 +15,8 @@ the renderer's true up.
 Renders the default 33 frames (`eval planes`' scenarios and times), fits tensor voting's model
 to each, prints the per-frame offsets' median and spread, then scores the frames as they are
 and with the median offset undone (each point's depth recomputed from its disparity less the
-offset). Not part of the test suite; the per-frame estimate is the lead of
-docs/notes/session16.md, not a feature of the daemon.
+offset). Not part of the test suite. The reading is `wearaid.depth.offset`'s, which a stream
+reports (`depth.offset_*`) but does not undo (docs/notes/session16.md).
 """
 
 from __future__ import annotations
@@ -28,20 +28,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from wearaid.config import CONFIG_DIR, load_config
+from wearaid.depth.offset import ground_offset_px
 from wearaid.evaluate.cli import step_scenarios
 from wearaid.evaluate.planes import EvalFrame, evaluate_frames, run_method, scenario_frames
-
-
-def ground_offset_px(normal: NDArray[np.float64], offset: float, up: NDArray[np.float64],
-                     fb_px_m: float) -> float:
-    """The disparity offset (px) that puts the ground plane ``normal . P + offset = 0`` (camera
-    frame) square to gravity ``up``."""
-    abc = -normal / offset  # the plane in inverse depth over (X, Y, 1)
-    inv_h = -(up[0] * abc[0] + up[1] * abc[1]) / (up[0] ** 2 + up[1] ** 2)
-    return float(fb_px_m * (abc[2] + up[2] * inv_h))
 
 
 def undo_offset(frame: EvalFrame, offset_px: float, fb_px_m: float,
@@ -72,8 +63,11 @@ def main() -> int:
         frames.append(frame)
         if model.ground_id >= 0:
             ground = model.planes[model.ground_id]
-            by_imu.append(ground_offset_px(ground.normal, ground.offset, frame.up, fb))
-            by_truth.append(ground_offset_px(ground.normal, ground.offset, frame.up_true, fb))
+            at_imu = ground_offset_px(ground.normal, ground.offset, frame.up, fb)
+            at_truth = ground_offset_px(ground.normal, ground.offset, frame.up_true, fb)
+            if at_imu is not None and at_truth is not None:
+                by_imu.append(at_imu)
+                by_truth.append(at_truth)
         print(f"disparity_offset: {frame.name}", file=sys.stderr, flush=True)
     imu, truth = np.array(by_imu), np.array(by_truth)
     offset = float(np.median(imu))

@@ -40,7 +40,8 @@ def _ground(up: NDArray[np.float64], height_m: float, offset_px: float) -> tuple
 
 
 @pytest.mark.parametrize(("pitch", "roll", "height", "offset"), [
-    (30.0, 0.0, 1.65, 0.0), (30.0, 0.0, 1.65, 0.86), (20.0, 4.0, 1.45, -0.5), (45.0, -3.0, 1.9, 2.0),
+    (30.0, 0.0, 1.65, 0.0), (30.0, 0.0, 1.65, 0.86), (20.0, 4.0, 1.45, -0.5),
+    (45.0, -3.0, 1.9, 2.0),
 ])
 def test_the_offset_of_an_exact_ground_is_recovered(pitch: float, roll: float, height: float,
                                                    offset: float) -> None:
