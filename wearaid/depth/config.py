@@ -136,7 +136,8 @@ class DepthConfig:
     )
     offset_max_px: float = param(
         1.0, help="an offset beyond this is logged as a drift to recalibrate (0.23 deg of yaw "
-        "at 320 px; the simulated walks, unturned, read -0.2 to +0.5 px, the ramp the most)",
+        "at 320 px; the simulated walks, unturned, end at -0.2 to +0.5 px, the ramp at +0.9: "
+        "a slope reads as an offset too)",
         unit="px", min=0.0, max=100.0,
     )
     min_range_m: float = param(
