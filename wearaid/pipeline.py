@@ -24,6 +24,7 @@ from wearaid.hazards.rules import GroundState, Observation, detect_hazards
 from wearaid.hazards.tracking import TrackerState, update_tracks
 from wearaid.hazards.types import Hazard
 from wearaid.planes.detector import PlanarModel, detect_planes
+from wearaid.planes.geometry import unit
 
 #: The stages, in order, whose times every result reports.
 STAGES = ("rectify", "align", "disparity", "cloud", "normals", "tensor_voting", "clustering",
@@ -103,12 +104,12 @@ def process_frame(
     expected_h = state.ground.camera_height_m
     model = detect_planes(depth.points, config.planes, gravity, K=depth.K,
                           expected_camera_height_m=expected_h)
+    offset = _read_offset(state.offset, model, gravity, depth, config)
     t1 = time.perf_counter()
     observations, ground = detect_hazards(model, depth.points, state.ground, config.hazards,
                                           depth.K)
     tracker, hazards = update_tracks(state.tracker, observations, frame.source_t_s,
                                      config.hazards.tracking)
-    offset = _read_offset(state.offset, model, gravity, depth, config)
     t2 = time.perf_counter()
     timings = {**depth.timings_ms, **model.timings_ms, "hazards": (t2 - t1) * 1e3,
                "total": (t2 - t0) * 1e3}
@@ -134,8 +135,7 @@ def _read_offset(
     ground = model.planes[model.ground_id]
     if ground.n_points < config.depth.offset_min_ground_points:
         return state
-    up = np.asarray(gravity, dtype=np.float64) / float(np.linalg.norm(gravity))
-    reading = ground_offset_px(ground.normal, ground.offset, up,
+    reading = ground_offset_px(ground.normal, ground.offset, unit(gravity, "up"),
                                float(depth.K[0, 0]) * depth.baseline_m)
     return update_offset(state, reading, config.depth)
 
