@@ -58,7 +58,7 @@ depth:
   pre_filter_cap: 31
   speckle_window_size: 100
   speckle_range: 2
-  texture_threshold: 1.5
+  texture_threshold: 0.5       # below: no texture to match (a saturated sky); real asphalt is faint
   border_margin_px: 2
   dither_px: 0.5               # two matches half a pixel apart, averaged (cancels pixel locking)
   dither_agreement_px: 1.0

@@ -17,7 +17,14 @@ from wearaid.config import CONFIG_DIR, load_config
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.stereo import DepthStage
 from wearaid.errors import DataError
-from wearaid.evaluate.depth import evaluate_depth, real_pairs
+from wearaid.evaluate.depth import (
+    KITTI_BASELINE_M,
+    KITTI_F_PX,
+    evaluate_depth,
+    kitti_pair,
+    match_real_pair,
+    real_pairs,
+)
 
 CONFIG = load_config(CONFIG_DIR / "sim.yaml")
 
@@ -208,6 +215,44 @@ def test_real_pairs_score(shared_data: Path) -> None:
     for entry in entries.values():
         assert entry["valid_fraction"] > 0.5
         assert entry["bad_pixel_rate"] < 0.25
+
+
+def test_a_real_roads_faint_texture_keeps_its_depth(shared_data: Path) -> None:
+    """KITTI 000070 at a quarter size (310 px wide, as the eyepiece's cloud): the asphalt ahead
+    (rows 75-94% down, the middle 40% of columns, where LiDAR gives the truth) is faint, a mean
+    gradient of 1.7 grey levels a pixel, yet SGBM matches it right. A texture threshold above
+    that (1.5 left 57% of it matched) throws away the walker's own road."""
+    pair = kitti_pair(shared_data)
+    assert pair is not None
+    disp, truth = match_real_pair(*pair, KITTI_F_PX, KITTI_BASELINE_M, 0.25, CONFIG)
+    height, width = truth.shape
+    road = np.zeros(truth.shape, dtype=bool)
+    road[int(0.75 * height): height - 6, int(0.3 * width): int(0.7 * width)] = True
+    road &= np.isfinite(truth)
+    assert road.sum() > 1000
+    matched = road & np.isfinite(disp)
+    assert matched.sum() / road.sum() > 0.95
+    assert np.mean(np.abs(disp[matched] - truth[matched]) <= 1.0) > 0.95
+
+
+def test_the_texture_threshold_leaves_faint_texture_and_drops_a_blank_one() -> None:
+    """A wall 8 px away whose texture is faint (a mean gradient under 1 grey level a pixel, as
+    far asphalt), beside a blank band (an overcast sky): the texture is matched, the blank
+    band left unknown."""
+    left, right = _textured_pair(8)
+    faint = [((im.astype(np.float32) - 128.0) * 0.03 + 128.0) for im in (left, right)]
+    left, right = (np.clip(np.rint(im), 0, 255).astype(np.uint8) for im in faint)
+    left[:, 200:], right[:, 192:] = 128, 128
+    grad = np.abs(cv2.Sobel(left, cv2.CV_32F, 1, 0, ksize=3))[:, 20:180] * 0.25
+    assert 0.5 < float(grad.mean()) < 1.0
+    K = np.array([[250.0, 0.0, 160.0], [0.0, 250.0, 120.0], [0.0, 0.0, 1.0]])
+    calib = StereoCalibration((320, 240), K, np.zeros(5), K.copy(), np.zeros(5), np.eye(3),
+                              np.array([-0.12, 0.0, 0.0]), rectified=True)
+    disp = DepthStage(calib, replace(CONFIG.depth, num_disparities=16)).disparity(left, right)
+    rows = slice(20, 220)
+    textured, blank = disp[rows, 40:180], disp[rows, 215:300]
+    assert np.mean(np.abs(textured - 8.0) <= 0.5) > 0.9
+    assert np.isnan(blank).all()
 
 
 def _textured_pair(shift_px: int) -> tuple[np.ndarray, np.ndarray]:

@@ -331,3 +331,28 @@ def test_motion_blur_smears_along_the_heads_motion_and_leaves_a_still_walker_sha
         assert vertical < horizontal - 0.04
         # the truth is the frame's own moment: blur moves no label or depth
         np.testing.assert_array_equal(a.labels, b.labels)
+
+
+def test_jpeg_compression_blocks_both_images_and_moves_no_truth() -> None:
+    """``sim.noise.jpeg_quality``: both images come back from JPEG at that quality: near the
+    rendered ones, with the 8x8 block seams a compressed stream shows, the truth untouched."""
+    plain = SimConfig()
+    squeezed = dataclasses.replace(plain, noise=dataclasses.replace(plain.noise,
+                                                                    jpeg_quality=50))
+    scene = load_scenario("curb_up")
+    a, b = render_frame(scene, 1.0, plain, seed=0), render_frame(scene, 1.0, squeezed, seed=0)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    np.testing.assert_array_equal(a.depth, b.depth)
+
+    def seam_ratio(image: NDArray[np.uint8]) -> float:
+        """Mean |horizontal step| across the 8-px block seams over that within blocks."""
+        steps = np.abs(np.diff(image.astype(np.float32), axis=1))  # step c -> c + 1
+        seams = steps[:, 7::8]
+        inside = np.delete(steps, np.s_[7::8], axis=1)
+        return float(seams.mean() / inside.mean())
+
+    for rendered, compressed in ((a.left, b.left), (a.right, b.right)):
+        diff = np.abs(rendered.astype(np.int16) - compressed.astype(np.int16))
+        assert 0.5 < float(diff.mean()) < 5.0
+        assert seam_ratio(rendered) < 1.03
+        assert seam_ratio(compressed) > 1.5

@@ -43,8 +43,10 @@ class DepthConfig:
         2, help="disparity variation inside one speckle blob", unit="px", min=0, max=64
     )
     texture_threshold: float = param(
-        1.5, help="pixels whose window has a mean horizontal gradient below this are left "
-        "unknown (sky, blank walls: matching there is a guess); 0 disables",
+        0.5, help="pixels whose window has a mean horizontal gradient below this are left "
+        "unknown (a saturated sky, blank walls: matching there is a guess); 0 disables. Real "
+        "asphalt at the cloud's size is faint (KITTI's road ahead at a quarter size: a mean "
+        "1.7, and 1.5 left 43% of it unmatched, which SGBM matches within 1 px)",
         unit="grey levels/px", min=0.0, max=100.0,
     )
     border_margin_px: int = param(

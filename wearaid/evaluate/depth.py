@@ -87,11 +87,12 @@ def _public(entry: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in entry.items() if not k.startswith("_")}
 
 
-def _real_pair(
-    name: str, left: NDArray[np.uint8], right: NDArray[np.uint8], disp_true: NDArray[np.float64],
-    f_px: float, baseline_m: float, doffs_px: float, scale: float, config: Config,
-) -> dict[str, Any]:
-    """Score our matcher on a real rectified pair resized by ``scale``."""
+def match_real_pair(
+    left: NDArray[np.uint8], right: NDArray[np.uint8], disp_true: NDArray[np.float64],
+    f_px: float, baseline_m: float, scale: float, config: Config,
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Our matcher's disparity of a real rectified pair resized by ``scale``, and the truth
+    at that size (both in pixels of the resized pair)."""
     size = (round(left.shape[1] * scale), round(left.shape[0] * scale))
     small_l = np.asarray(cv2.resize(left, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
     small_r = np.asarray(cv2.resize(right, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
@@ -107,24 +108,44 @@ def _real_pair(
     depth_cfg = replace(config.depth, max_range_m=100.0,
                         num_disparities=config.depth.num_disparities or 64, process_width_px=0)
     stage = DepthStage(calib, depth_cfg)
-    disp = stage.disparity(small_l, small_r)
-    entry = score_disparity(disp, truth.astype(np.float64) * scale, f * baseline_m,
-                            doffs_px * scale)
+    return stage.disparity(small_l, small_r), truth.astype(np.float64) * scale
+
+
+def _real_pair(
+    name: str, left: NDArray[np.uint8], right: NDArray[np.uint8], disp_true: NDArray[np.float64],
+    f_px: float, baseline_m: float, doffs_px: float, scale: float, config: Config,
+) -> dict[str, Any]:
+    """Score our matcher on a real rectified pair resized by ``scale``."""
+    disp, truth = match_real_pair(left, right, disp_true, f_px, baseline_m, scale, config)
+    entry = score_disparity(disp, truth, f_px * scale * baseline_m, doffs_px * scale)
     entry["name"] = f"{name} (x{scale:g})"
     return entry
+
+
+KITTI_F_PX, KITTI_BASELINE_M = 718.856, 0.53716
+
+
+def kitti_pair(folder: Path = SHARED_DATA) -> tuple[NDArray[np.uint8], NDArray[np.uint8],
+                                                    NDArray[np.float64]] | None:
+    """KITTI 000070's left and right images and its LiDAR disparity (NaN where none), or
+    None when ../shared/data does not have it."""
+    kitti = folder / "kitti2012_000070"
+    if not (kitti / "image_0").is_dir():
+        return None
+    left = _read(next((kitti / "image_0").glob("*.png")), cv2.IMREAD_GRAYSCALE)
+    right = _read(next((kitti / "image_1").glob("*.png")), cv2.IMREAD_GRAYSCALE)
+    raw = _read(next((kitti / "disp_noc").glob("*.png")), cv2.IMREAD_UNCHANGED)
+    disp = raw.astype(np.float64) / 256.0
+    disp[raw == 0] = np.nan
+    return left, right, disp
 
 
 def real_pairs(config: Config, folder: Path = SHARED_DATA) -> list[dict[str, Any]]:
     """KITTI 000070 and Middlebury motorcycle, when ../shared/data has them."""
     out: list[dict[str, Any]] = []
-    kitti = folder / "kitti2012_000070"
-    if (kitti / "image_0").is_dir():
-        left = _read(next((kitti / "image_0").glob("*.png")), cv2.IMREAD_GRAYSCALE)
-        right = _read(next((kitti / "image_1").glob("*.png")), cv2.IMREAD_GRAYSCALE)
-        raw = _read(next((kitti / "disp_noc").glob("*.png")), cv2.IMREAD_UNCHANGED)
-        disp = raw.astype(np.float64) / 256.0
-        disp[raw == 0] = np.nan
-        out.append(_real_pair("kitti2012_000070", left, right, disp, 718.856, 0.53716, 0.0,
+    kitti = kitti_pair(folder)
+    if kitti is not None:
+        out.append(_real_pair("kitti2012_000070", *kitti, KITTI_F_PX, KITTI_BASELINE_M, 0.0,
                               0.25, config))
     moto = folder / "middlebury2014_motorcycle"
     if (moto / "motorcycle_left.png").is_file():

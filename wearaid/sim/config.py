@@ -74,6 +74,14 @@ class SimNoiseConfig:
         min=0.0,
         max=100.0,
     )
+    jpeg_quality: int = param(
+        0,
+        help="both images JPEG-compressed at this quality (1-100) as an MJPEG camera or a "
+        "compressed recording delivers them: 8x8 blocks, fine texture lost; 0 leaves them "
+        "as rendered",
+        min=0,
+        max=100,
+    )
     exposure_ms: float = param(
         0.0,
         help="motion blur: each pixel integrates the scene over this much of the walker's "

@@ -606,6 +606,8 @@ class Renderer:
             img_r += sigma * rng.standard_normal(self.size, dtype=np.float32)
         left = np.clip(np.rint(img_l), 0, 255).astype(np.uint8)
         right = np.clip(np.rint(img_r), 0, 255).astype(np.uint8)
+        if noise.jpeg_quality > 0:
+            left, right = (_jpeg(image, noise.jpeg_quality) for image in (left, right))
         hit = hits_l.hit
         valid = hit >= 0
         depth = np.where(valid, hits_l.depth, np.float32(np.nan)).astype(np.float32)
@@ -695,6 +697,14 @@ def _sun_disc(
         d = sun + math.tan(half_angle_rad) * (math.cos(a) * e1 + math.sin(a) * e2)
         out.append(d / np.linalg.norm(d))
     return out
+
+
+def _jpeg(image: NDArray[np.uint8], quality: int) -> NDArray[np.uint8]:
+    """``image`` after a round trip through JPEG at ``quality``."""
+    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("sim: OpenCV could not encode a JPEG")
+    return np.asarray(cv2.imdecode(data, cv2.IMREAD_GRAYSCALE), dtype=np.uint8)
 
 
 def _tilted(
