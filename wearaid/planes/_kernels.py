@@ -60,6 +60,155 @@ def solve_sums(s: NDArray[np.float64]) -> tuple[float, float, float, bool]:
 
 
 @_jit
+def solve_sums_upright_batch(
+    sums: NDArray[np.float64], basis: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Each row of (P, 10) sums solved for ``abc = B t`` with ``B = basis`` (3, 2): the
+    normal equations ``(Bᵀ M B) t = Bᵀ v`` of the sums' normal matrix ``M`` and right-hand
+    side ``v`` (see ``voxels.solve_sums_upright``). Planes (P, 3), zero where ill-posed."""
+    n_rows = sums.shape[0]
+    abc = np.zeros((n_rows, 3))
+    ok = np.zeros(n_rows, dtype=np.bool_)
+    m = np.empty((3, 3))
+    v = np.empty(3)
+    for p in range(n_rows):
+        s = sums[p]
+        m[0, 0], m[0, 1], m[0, 2] = s[4], s[5], s[1]
+        m[1, 0], m[1, 1], m[1, 2] = s[5], s[6], s[2]
+        m[2, 0], m[2, 1], m[2, 2] = s[1], s[2], s[0]
+        v[0], v[1], v[2] = s[7], s[8], s[3]
+        r00 = r01 = r10 = r11 = 0.0
+        q0 = q1 = 0.0
+        for i in range(3):
+            q0 += v[i] * basis[i, 0]
+            q1 += v[i] * basis[i, 1]
+            for j in range(3):
+                r00 += basis[i, 0] * m[i, j] * basis[j, 0]
+                r01 += basis[i, 0] * m[i, j] * basis[j, 1]
+                r10 += basis[i, 1] * m[i, j] * basis[j, 0]
+                r11 += basis[i, 1] * m[i, j] * basis[j, 1]
+        det = r00 * r11 - r01 * r10
+        if not (s[0] >= 3 and abs(det) > 1e-18 * max(s[0], 1.0) ** 2):
+            continue
+        t0 = (r11 * q0 - r01 * q1) / det
+        t1 = (r00 * q1 - r10 * q0) / det
+        for k in range(3):
+            abc[p, k] = t0 * basis[k, 0] + t1 * basis[k, 1]
+        ok[p] = True
+    return abc, ok
+
+
+@_jit
+def offset_density(
+    values: NDArray[np.float64], sigmas: NDArray[np.float64], weights: NDArray[np.float64],
+    grid0: float, step: float, n_grid: int,
+) -> NDArray[np.float64]:
+    """The Gaussian-kernel vote density of ``values`` over the grid ``grid0 + k step``.
+
+    Each value votes ``weight / sigma_k`` into its nearest bin; votes are grouped into classes
+    of similar width (``floor(log2(sigma / min sigma))``, at most 5), and each class's bins are
+    blurred with a Gaussian of the class's mean sigma cut at 3 of them: the cost is the bins',
+    not values x bins (``detector._offset_peaks``).
+    """
+    n = values.shape[0]
+    density = np.zeros(n_grid)
+    if n == 0:
+        return density
+    s_min = sigmas.min()
+    idx = np.empty(n, dtype=np.int64)
+    cls = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        k = int(np.rint((values[i] - grid0) / step))
+        idx[i] = min(max(k, 0), n_grid - 1)
+        cls[i] = min(math.floor(math.log2(sigmas[i] / s_min)), 5)
+    votes = np.empty(n_grid)
+    for c in range(6):
+        count = 0
+        total = 0.0
+        for i in range(n):
+            if cls[i] == c:
+                count += 1
+                total += sigmas[i]
+        if count == 0:
+            continue
+        sigma_c = total / count
+        votes[:] = 0.0
+        for i in range(n):
+            if cls[i] == c:
+                votes[idx[i]] += weights[i] / sigma_c
+        half = max(1, math.ceil(3 * sigma_c / step))
+        taps = np.empty(2 * half + 1)
+        for t in range(-half, half + 1):
+            u = t * step / sigma_c
+            taps[t + half] = math.exp(-0.5 * u * u)
+        for g in range(n_grid):
+            acc = 0.0
+            for t in range(-half, half + 1):
+                m = g - t
+                if 0 <= m < n_grid:
+                    acc += votes[m] * taps[t + half]
+            density[g] += acc
+    return density
+
+
+@_jit
+def offset_peaks_from_density(
+    grid: NDArray[np.float64], density: NDArray[np.float64], order: NDArray[np.int64],
+    values: NDArray[np.float64], sigmas: NDArray[np.float64], weights: NDArray[np.float64],
+    separation: float, min_weight: float,
+) -> NDArray[np.float64]:
+    """Of the candidate bins ``order`` (strongest first), those at least ``separation`` from
+    every stronger accepted one whose votes within max(2.5 sigma, separation) weigh at least
+    ``min_weight``; their positions, ascending."""
+    peaks = np.empty(order.shape[0])
+    n_peaks = 0
+    for j in range(order.shape[0]):
+        pos = grid[order[j]]
+        clear = True
+        for q in range(n_peaks):
+            if abs(pos - peaks[q]) < separation:
+                clear = False
+                break
+        if not clear:
+            continue
+        mass = 0.0
+        for i in range(values.shape[0]):
+            if abs(values[i] - pos) <= max(2.5 * sigmas[i], separation):
+                mass += weights[i]
+        if mass >= min_weight:
+            peaks[n_peaks] = pos
+            n_peaks += 1
+    return np.sort(peaks[:n_peaks])
+
+
+@_jit
+def compose_labels(
+    pts: NDArray[np.float32], pixel_voxel: NDArray[np.int32], vox_cls: NDArray[np.uint8],
+    cell_cls: NDArray[np.uint8], cell: int, rows: int, cols: int,
+    point_plane: NDArray[np.int32], plane_cls: NDArray[np.uint8], none: int,
+) -> NDArray[np.uint8]:
+    """Each pixel's class: its plane's where it joined one, else its voxel's, else its cell's
+    (the last row and column of cells take the image's remainder); ``none`` where its point
+    is not finite and in front of the camera."""
+    height, width = pixel_voxel.shape
+    labels = np.empty((height, width), dtype=np.uint8)
+    for r in range(height):
+        cr = min(r // cell, rows - 1)
+        for c in range(width):
+            z = pts[r, c, 2]
+            if not (math.isfinite(pts[r, c, 0]) and math.isfinite(pts[r, c, 1]) and z > 0
+                    and z < math.inf):
+                labels[r, c] = none
+            elif point_plane[r, c] >= 0:
+                labels[r, c] = plane_cls[point_plane[r, c]]
+            elif pixel_voxel[r, c] >= 0:
+                labels[r, c] = vox_cls[pixel_voxel[r, c]]
+            else:
+                labels[r, c] = cell_cls[cr * cols + min(c // cell, cols - 1)]
+    return labels
+
+
+@_jit
 def solve_sums_batch(sums: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """:func:`solve_sums` for each row of (P, 10) sums: planes (P, 3) and ok (P,)."""
     n_rows = sums.shape[0]

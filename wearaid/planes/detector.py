@@ -154,33 +154,19 @@ def _offset_peaks(
     grid = np.arange(lo, hi + cfg.offset_bin_m, cfg.offset_bin_m)
     if len(grid) > 4000:  # a pathological spread: coarsen rather than blow up
         grid = np.linspace(lo, hi, 4000)
-    # Normalised kernels: a precise voxel votes a sharp, tall peak; a noisy far one a low bump.
-    # Votes are binned per class of similar width and each class blurred with its kernel,
-    # which costs the bins, not voxels x bins.
-    density = np.zeros(len(grid))
+    # Normalised kernels: a precise voxel votes a sharp, tall peak; a noisy far one a low bump
+    # (binned per class of similar width, each class blurred with its kernel: compiled).
     step = grid[1] - grid[0] if len(grid) > 1 else cfg.offset_bin_m
-    idx = np.clip(np.round((values - grid[0]) / step).astype(np.int64), 0, len(grid) - 1)
-    classes = np.minimum(np.floor(np.log2(sigmas / sigmas.min())).astype(np.int64), 5)
-    for k in np.unique(classes):
-        sel = classes == k
-        sigma_k = float(np.mean(sigmas[sel]))
-        votes = np.bincount(idx[sel], weights=weights[sel] / sigma_k, minlength=len(grid))
-        half = max(1, int(np.ceil(3 * sigma_k / step)))
-        taps = np.arange(-half, half + 1) * step / sigma_k
-        density += np.convolve(votes, np.exp(-0.5 * taps * taps))[half : half + len(grid)]
-    # Local maxima, strongest first, suppressed within the minimum plane separation.
+    density = _kernels.offset_density(values, sigmas, weights, float(grid[0]), float(step),
+                                      len(grid))
+    # Local maxima, strongest first, suppressed within the minimum plane separation; a peak
+    # must collect enough votes within one separation (or 2.5 sigma) of it.
     is_max = np.r_[False, (density[1:-1] >= density[:-2]) & (density[1:-1] > density[2:]), False]
     cand = np.flatnonzero(is_max)
     cand = cand[np.argsort(-density[cand])][: cfg.max_offset_peaks]
-    peaks: list[float] = []
-    for idx in cand:
-        pos = grid[idx]
-        if all(abs(pos - p) >= sep for p in peaks):
-            # The mass a peak collects: the votes within one separation of it.
-            near = np.abs(values - pos) <= np.maximum(2.5 * sigmas, sep)
-            if weights[near].sum() >= min_weight:
-                peaks.append(float(pos))
-    return np.array(sorted(peaks))
+    peaks: NDArray[np.float64] = _kernels.offset_peaks_from_density(
+        grid, density, cand.astype(np.int64), values, sigmas, weights, sep, min_weight)
+    return peaks
 
 
 def _assign_to_peaks(
@@ -909,7 +895,6 @@ def detect_planes(
         if moved < cfg.up_recluster_deg:
             break
     upright = _upright(clusters)
-    n_planes = clusters.n_planes
     # (a surface a step below the expected ground is below the walker's level)
     deep = expected_camera_height_m + cfg.step_rise_m[0]
 
@@ -936,14 +921,9 @@ def detect_planes(
     cell_cls = np.full(fits.rows * fits.cols, LABEL_NONE, dtype=np.uint8)
     order = np.argsort(fits.counts)  # larger voxels written last win
     cell_cls[fits.cell_of[order]] = vox_cls[order]
-    rr = np.minimum(np.arange(height) // cell, fits.rows - 1)
-    cc = np.minimum(np.arange(width) // cell, fits.cols - 1)
-    pixel_cell = rr[:, None] * fits.cols + cc[None, :]
-    # (an index of -1 reads the last entry; np.where discards it)
-    labels = np.where(fits.pixel_voxel >= 0, vox_cls[fits.pixel_voxel], cell_cls[pixel_cell])
-    if n_planes:
-        labels = np.where(point_plane >= 0, plane_cls.astype(np.uint8)[point_plane], labels)
-    labels[~valid_points(points)] = LABEL_NONE
+    labels = _kernels.compose_labels(points, fits.pixel_voxel, vox_cls, cell_cls, cell,
+                                     fits.rows, fits.cols, point_plane,
+                                     plane_cls.astype(np.uint8), LABEL_NONE)
 
     # ---- connected segments and their geometry; an upright segment that is the ground's own
     # noise rejoins the ground, and the segments are made again

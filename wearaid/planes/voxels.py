@@ -59,21 +59,10 @@ def solve_sums_upright(
     helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
     b1 = np.cross(up, helper)
     b1 /= np.linalg.norm(b1)
-    basis = np.stack([b1, np.cross(up, b1)], axis=1)  # (3, 2)
-    n, sx, sy, sw = sums[:, 0], sums[:, 1], sums[:, 2], sums[:, 3]
-    sxx, sxy, syy, sxw, syw = sums[:, 4], sums[:, 5], sums[:, 6], sums[:, 7], sums[:, 8]
-    normal_m = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
-                         np.stack([sx, sy, n], -1)], axis=1)  # (P, 3, 3)
-    rhs = np.stack([sxw, syw, sw], axis=-1)
-    reduced = np.einsum("ia,pij,jb->pab", basis, normal_m, basis)
-    reduced_rhs = rhs @ basis
-    det = reduced[:, 0, 0] * reduced[:, 1, 1] - reduced[:, 0, 1] * reduced[:, 1, 0]
-    ok = (n >= 3) & (np.abs(det) > 1e-18 * np.maximum(n, 1.0) ** 2)
-    safe = np.where(ok, det, 1.0)
-    t0 = (reduced[:, 1, 1] * reduced_rhs[:, 0] - reduced[:, 0, 1] * reduced_rhs[:, 1]) / safe
-    t1 = (reduced[:, 0, 0] * reduced_rhs[:, 1] - reduced[:, 1, 0] * reduced_rhs[:, 0]) / safe
-    abc = np.stack([t0, t1], axis=-1) @ basis.T
-    return np.where(ok[:, None], abc, 0.0), ok
+    basis = np.ascontiguousarray(np.stack([b1, np.cross(up, b1)], axis=1))  # (3, 2)
+    abc, ok = _kernels.solve_sums_upright_batch(np.ascontiguousarray(sums, dtype=np.float64),
+                                                basis)
+    return np.asarray(abc, dtype=np.float64), np.asarray(ok, dtype=bool)
 
 
 def rms_of_sums(sums: NDArray[np.float64], abc: NDArray[np.float64]) -> NDArray[np.float64]:
