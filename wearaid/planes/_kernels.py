@@ -209,6 +209,67 @@ def compose_labels(
 
 
 @_jit
+def sum_rows_by_index(index: NDArray[np.int64], rows: NDArray[np.float64],
+                      n_out: int) -> NDArray[np.float64]:
+    """(n_out, C): the rows of ``rows`` (N, C) added up by ``index`` (N,), in order; rows whose
+    index is negative are left out (``np.add.at`` over the others)."""
+    out = np.zeros((n_out, rows.shape[1]))
+    for i in range(index.shape[0]):
+        k = index[i]
+        if k >= 0:
+            for j in range(rows.shape[1]):
+                out[k, j] += rows[i, j]
+    return out
+
+
+@_jit
+def near_plane_counts(pts: NDArray[np.float32], point_plane: NDArray[np.int32],
+                      near_m: float, n_planes: int) -> NDArray[np.int64]:
+    """Points of each plane no farther than ``near_m`` (finite depth)."""
+    counts = np.zeros(n_planes, dtype=np.int64)
+    height, width = point_plane.shape
+    for r in range(height):
+        for c in range(width):
+            pid = point_plane[r, c]
+            z = pts[r, c, 2]
+            if pid >= 0 and math.isfinite(z) and z <= near_m:
+                counts[pid] += 1
+    return counts
+
+
+@_jit
+def near_plane_mask(pts: NDArray[np.float32], point_plane: NDArray[np.int32],
+                    near_m: float, plane: int) -> NDArray[np.bool_]:
+    """(H, W) the points of ``plane`` no farther than ``near_m``."""
+    height, width = point_plane.shape
+    mask = np.zeros((height, width), dtype=np.bool_)
+    for r in range(height):
+        for c in range(width):
+            z = pts[r, c, 2]
+            mask[r, c] = point_plane[r, c] == plane and math.isfinite(z) and z <= near_m
+    return mask
+
+
+@_jit
+def group_image(seg_img: NDArray[np.int32], seg_group: NDArray[np.int64],
+                n_groups: int) -> tuple[NDArray[np.int32], NDArray[np.int64]]:
+    """Each pixel's group (``seg_group`` of its segment; -1 for no segment or a segment in no
+    group) and each group's pixel count."""
+    height, width = seg_img.shape
+    out = np.full((height, width), -1, dtype=np.int32)
+    sizes = np.zeros(n_groups, dtype=np.int64)
+    for r in range(height):
+        for c in range(width):
+            sid = seg_img[r, c]
+            if sid >= 0:
+                g = seg_group[sid]
+                if g >= 0:
+                    out[r, c] = g
+                    sizes[g] += 1
+    return out, sizes
+
+
+@_jit
 def solve_sums_batch(sums: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """:func:`solve_sums` for each row of (P, 10) sums: planes (P, 3) and ok (P,)."""
     n_rows = sums.shape[0]

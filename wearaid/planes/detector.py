@@ -528,10 +528,10 @@ def _refined_up(
     )
     if not len(level):
         return up
-    near = np.isfinite(points[..., 2]) & (points[..., 2] <= cfg.up_near_range_m)
-    near_counts = np.bincount(point_plane[near & (point_plane >= 0)], minlength=len(plane_normals))
+    near_counts = _kernels.near_plane_counts(points, point_plane, cfg.up_near_range_m,
+                                             len(plane_normals))
     ground = level[np.argmax(near_counts[level])]
-    mask = near & (point_plane == ground)
+    mask = _kernels.near_plane_mask(points, point_plane, cfg.up_near_range_m, int(ground))
     if mask.sum() < cfg.up_min_plane_points:
         return up
     trimmed, after_step = _clear_of_risers(points, point_plane, plane_normals, up, ground, mask,
@@ -657,9 +657,7 @@ def _assign(
     if not n_planes:
         return (np.full((height, width), -1, dtype=np.int32), np.zeros((0, 3)),
                 np.zeros(0, dtype=np.int64))
-    plane_sums = np.zeros((n_planes, fits.sums.shape[1]))
-    has = clusters.plane >= 0
-    np.add.at(plane_sums, clusters.plane[has], fits.sums[has])
+    plane_sums = _kernels.sum_rows_by_index(clusters.plane.astype(np.int64), fits.sums, n_planes)
     upright = _upright(clusters)
     abc, _ = _solve(plane_sums, upright, up, cfg)
     cand = _cell_candidates(fits, clusters.plane, cfg.candidates)

@@ -62,9 +62,8 @@ def render_risers(
     # Each level segment's plane, renumbered 0..G-1; the image of level groups (-1 elsewhere).
     level_planes = np.unique(seg_plane[is_level])
     seg_group = np.where(is_level, np.searchsorted(level_planes, seg_plane), -1)
-    # (a table one longer: pixels of no segment, -1, read its last entry, -1)
-    group_img = np.append(seg_group, -1).astype(np.int32)[seg_img]
-    sizes = np.bincount(group_img[group_img >= 0], minlength=len(level_planes))
+    group_img, sizes = _kernels.group_image(seg_img, seg_group.astype(np.int64),
+                                            len(level_planes))
     levels = np.flatnonzero(sizes >= cfg.min_level_points)
     if len(levels) < 2:
         return labels
