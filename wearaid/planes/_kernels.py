@@ -270,6 +270,20 @@ def group_image(seg_img: NDArray[np.int32], seg_group: NDArray[np.int64],
 
 
 @_jit
+def plane_fit_of_points(pts: NDArray[np.float32], index: NDArray[np.int64],
+                        stride: int) -> tuple[float, float, float, bool]:
+    """The least-squares inverse-depth plane (a, b, c) of every ``stride``-th of the flat
+    pixel ``index``es of an (H, W, 3) cloud; ok False when ill-posed."""
+    width = pts.shape[1]
+    s = np.zeros(N_SUMS)
+    for j in range(0, index.shape[0], stride):
+        r, c = index[j] // width, index[j] % width
+        z = np.float64(pts[r, c, 2])
+        add_to_sums(s, pts[r, c, 0] / z, pts[r, c, 1] / z, 1.0 / z)
+    return solve_sums(s)
+
+
+@_jit
 def solve_sums_batch(sums: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """:func:`solve_sums` for each row of (P, 10) sums: planes (P, 3) and ok (P,)."""
     n_rows = sums.shape[0]

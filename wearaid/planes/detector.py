@@ -551,10 +551,12 @@ def _refined_up(
         return up
     # Some thousands of the near ground's points fix its plane: stride down to about that.
     idx = np.flatnonzero(mask)
-    p = gather(points, idx[:: max(1, len(idx) // cfg.up_fit_points)]).astype(np.float64)
-    design = np.stack([p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], np.ones(len(p))], axis=1)
-    abc = np.asarray(np.linalg.lstsq(design, 1.0 / p[:, 2], rcond=None)[0], dtype=np.float64)
-    return _level_as_up(abc, up, anchor, _span(p[:, 2]) < cfg.up_min_span_m, cfg)
+    stride = max(1, len(idx) // cfg.up_fit_points)
+    a, b, c, ok = _kernels.plane_fit_of_points(points, idx.astype(np.int64), stride)
+    if not ok:
+        return up
+    depth = points[..., 2].reshape(-1)[idx[::stride]].astype(np.float64)
+    return _level_as_up(np.array([a, b, c]), up, anchor, _span(depth) < cfg.up_min_span_m, cfg)
 
 
 def _clear_of_risers(
