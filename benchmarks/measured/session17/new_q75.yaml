@@ -1,0 +1,3 @@
+extends: /work/main/config/sim.yaml
+sim:
+  noise: {jpeg_quality: 75}

@@ -1,0 +1,5 @@
+extends: /work/main/config/sim.yaml
+sim:
+  noise: {sensor_sigma: 1.0}
+depth:
+  texture_threshold: 1.5
