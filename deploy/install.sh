@@ -50,6 +50,13 @@ run rm -rf "$PREFIX/config"
 run cp -r "$SRC/config" "$PREFIX/config"
 run install -m 0644 "$SRC/README.md" "$PREFIX/README.md"
 
+echo "install.sh: the planar detector's kernels, compiled into the service's cache" >&2
+# (the daemon would otherwise compile them on its first start: half a minute or more)
+run install -d -m 0750 -o "$SERVICE_USER" -g "$SERVICE_USER" /var/cache/wearaid \
+  /var/cache/wearaid/numba
+run runuser -u "$SERVICE_USER" -- env NUMBA_CACHE_DIR=/var/cache/wearaid/numba \
+  HOME=/var/lib/wearaid "$PREFIX/venv/bin/python" -m wearaid.planes.warmup
+
 echo "install.sh: configuration in $ETC_DIR" >&2
 run install -d -m 0755 "$ETC_DIR"
 if [ -e "$ETC_DIR/wearaid.yaml" ]; then

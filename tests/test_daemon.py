@@ -277,6 +277,10 @@ def test_frame_to_cue_latency_is_measured_from_capture(walk: Walk) -> None:
     # every frame read was processed (the first to warm the stages up) or dropped as stale,
     # but for one left when it stopped
     assert summary["frames_warm_up"] == 1
+    # the planar detector's kernels were all loaded before READY (planes.warmup)
+    events = [r["event"] for r in walk.log]
+    assert "kernels_ready" in events and "kernels_warm_up_failed" not in events
+    assert events.index("kernels_ready") < events.index("ready")
     handled = (summary["frames_processed"] + summary["frames_warm_up"]
                + summary["frames_dropped"] + summary["bad_frames"]
                + summary["frames_discarded"])  # fmt: skip

@@ -54,6 +54,7 @@ from wearaid.depth.offset import OffsetState
 from wearaid.errors import ConfigError, DataError, DeviceError
 from wearaid.hazards.types import Hazard
 from wearaid.pipeline import STAGES, FrameResult, Pipeline
+from wearaid.planes.warmup import warm_up_kernels
 from wearaid.schema import to_plain
 
 #: Sections whose change needs the devices reopened: a reload logs them and keeps the old.
@@ -381,10 +382,19 @@ class Daemon:
         """Run the first frame through the stages once, then forget it, before READY.
 
         numba loads its compiled kernels on their first call (about 0.5 s here): that frame
-        would otherwise be a stale outlier in the latency and a late first warning.
+        would otherwise be a stale outlier in the latency and a late first warning. Before it,
+        every kernel is loaded on rendered frames that reach them all
+        (``planes.warmup``): a kernel first needed mid-walk (the first flight up) would stall
+        that frame, by 0.8 s where the cache was cold.
         """
         if self._grabber is None:
             return
+        try:
+            took = warm_up_kernels()
+        except Exception as exc:  # the frames will compile what it did not
+            self.log.error("kernels_warm_up_failed", error=f"{type(exc).__name__}: {exc}")
+        else:
+            self.log.info("kernels_ready", took_s=round(took, 3))
         frame = self._grabber.take(self.config.daemon.camera_open_timeout_s)
         calibration = self._grabber.calibration
         if frame is None or calibration is None:
