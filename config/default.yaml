@@ -12,7 +12,7 @@ camera:
     width_px: 0                  # 0 keeps the device's size (side by side: both halves)
     height_px: 0
     fps: 0.0
-    fourcc: ""                   # e.g. MJPG for full rate over USB 2
+    fourcc: ""                   # e.g. YUYV (uncompressed); MJPG's JPEG costs depth accuracy
     read_timeout_s: 2.0
     max_skew_s: 0.010
     max_dropped_pairs: 30
