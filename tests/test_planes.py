@@ -631,6 +631,35 @@ def test_eval_planes_reports_the_up_vectors_error_where_gravity_is_known() -> No
     assert "imu_up_error_deg" not in report["summary"]
 
 
+def test_wrong_points_by_depth_band_add_up_to_the_measure() -> None:
+    from wearaid.evaluate.planes import EvalFrame, evaluate_frames, wrong_by_depth
+
+    # one wrong point in each band, one right, one unscored (no truth) and one without a point
+    truth = np.array([[LABEL_HORIZONTAL] * 6 + [0, LABEL_VERTICAL]], dtype=np.uint8)
+    predicted = np.array([[LABEL_VERTICAL, LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_HORIZONTAL,
+                           0, LABEL_HORIZONTAL, LABEL_VERTICAL, LABEL_HORIZONTAL]], dtype=np.uint8)
+    points = np.zeros((1, 8, 3), dtype=np.float32)
+    points[0, :, 2] = [1.0, 2.9, 3.0, 4.9, 5.0, 5.9, 2.0, np.nan]
+    assert wrong_by_depth(predicted, truth, points) == {
+        "0-3 m": {"scored": 2, "wrong": 1}, "3-5 m": {"scored": 2, "wrong": 1},
+        "5 m+": {"scored": 2, "wrong": 1}}
+    # through the evaluation, on a stepped cloud: the bands hold every scored point, and their
+    # contributions add up to the frame's misclassification (one frame: pooled = its own)
+    cloud, labels, up, K = stepped_cloud([2.5, 4.0], [0.15, 0.30], noise_at_1m=0.004, seed=3)
+    report = evaluate_frames(iter([EvalFrame("two steps", cloud, labels, up, K, None, 1.6)]),
+                             CONFIG, ["tensor_voting", "ransac"], None)
+    for method in ("tensor_voting", "ransac"):
+        entry = report["frames"][0][method]
+        assert sum(b["scored"] for b in entry["by_depth"].values()) == entry["scored_points"]
+        assert min(b["scored"] for b in entry["by_depth"].values()) > 0
+        pooled = report["summary"][method]["by_depth"]
+        assert sum(b["share_of_points"] for b in pooled.values()) == pytest.approx(1.0)
+        assert sum(b["contribution"] for b in pooled.values()) == pytest.approx(
+            entry["misclassification"])
+        for b in pooled.values():
+            assert b["contribution"] == pytest.approx(b["error_rate"] * b["share_of_points"])
+
+
 def test_walk_times_cover_the_walk_at_the_given_spacing() -> None:
     from wearaid.evaluate.planes import walk_times
 

@@ -110,6 +110,11 @@ def _eval_planes(args: argparse.Namespace) -> int:
         s = summary[m]
         print(f"{m}: mean {_fmt(s['mean'])}, max {_fmt(s['max'])}, {s['over_0.05']} frames over "
               f"0.05, median {_fmt(s['median_ms'], 1)} ms per frame")
+    for m in methods:
+        bands = summary[m]["by_depth"]
+        parts = [f"{name} {_fmt(b['contribution'])} ({_fmt(b['error_rate'])} of its "
+                 f"{b['share_of_points']:.0%} of the points)" for name, b in bands.items()]
+        print(f"{m} wrong by depth, pooled: {', '.join(parts)}")
     ups = [(m, summary[m].get("up_error_deg")) for m in methods]
     for m, up in [*ups, ("imu", summary.get("imu_up_error_deg"))]:
         if up:

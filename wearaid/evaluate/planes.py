@@ -73,6 +73,43 @@ class EvalFrame:
     alignment: AlignmentState | None = None  # the stereo pair's measured row alignment
 
 
+#: Bands of the cloud's own depth that ``eval planes`` breaks the wrong points down by.
+DEPTH_BANDS_M: tuple[tuple[str, float, float], ...] = (
+    ("0-3 m", 0.0, 3.0), ("3-5 m", 3.0, 5.0), ("5 m+", 5.0, float("inf")))
+
+
+def wrong_by_depth(
+    predicted: NDArray[np.uint8], truth: NDArray[np.uint8], points: NDArray[np.float32]
+) -> dict[str, dict[str, int]]:
+    """The scored points and the wrong ones (as :func:`misclassification` counts them) in each
+    band of the point's depth (its z in the cloud)."""
+    scored = scored_points(truth, points)
+    wrong = scored & (predicted != truth)
+    with np.errstate(invalid="ignore"):
+        z = points[..., 2]
+        return {name: {"scored": int((scored & (z >= lo) & (z < hi)).sum()),
+                       "wrong": int((wrong & (z >= lo) & (z < hi)).sum())}
+                for name, lo, hi in DEPTH_BANDS_M}
+
+
+def _pooled_by_depth(frames: Sequence[dict[str, Any]], method: str) -> dict[str, Any]:
+    """Over all frames' scored points pooled: each band's share of them, its own error rate,
+    and its wrong points as a fraction of all scored (the bands' contributions add up to the
+    pooled misclassification)."""
+    bands = [f[method]["by_depth"] for f in frames]
+    total = sum(b[name]["scored"] for b in bands for name, _, _ in DEPTH_BANDS_M)
+    out: dict[str, Any] = {}
+    for name, _, _ in DEPTH_BANDS_M:
+        scored = sum(b[name]["scored"] for b in bands)
+        wrong = sum(b[name]["wrong"] for b in bands)
+        out[name] = {
+            "share_of_points": scored / total if total else float("nan"),
+            "error_rate": wrong / scored if scored else float("nan"),
+            "contribution": wrong / total if total else float("nan"),
+        }
+    return out
+
+
 def angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     """The angle between two vectors, in degrees."""
     cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
@@ -290,6 +327,7 @@ def evaluate_frames(
                 "planes": len(model.planes),
                 "ms": ms,
                 "scored_points": n,
+                "by_depth": wrong_by_depth(model.labels, frame.labels, frame.points),
                 "up_source": model.up_source,
                 "stage_ms": model.timings_ms,
             }
@@ -309,6 +347,7 @@ def evaluate_frames(
         summary[method] = {
             **_scores(results, method),
             "median_ms": float(np.median(times)) if times else float("nan"),
+            "by_depth": _pooled_by_depth(results, method),
         }
         ups = [r[method]["up_error_deg"] for r in results if "up_error_deg" in r[method]]
         if ups:  # how far the model's up is from gravity, where the truth is known
