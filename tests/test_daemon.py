@@ -345,5 +345,7 @@ def test_sigterm_stops_the_motors_and_exits_within_a_second(walk: Walk) -> None:
     assert walk.belt_log, "the emulator logged nothing"
     last = walk.belt_log[-1]
     assert not any(last.motors)
-    assert walk.t_term <= last.t <= walk.t_exit + 0.05
+    # (a pulsing pattern may have turned its motor off itself in the instant between the
+    # harness seeing it on and sending SIGTERM: 0.3 ms once; then nothing was left to stop)
+    assert walk.t_term - 0.05 <= last.t <= walk.t_exit + 0.05
     assert walk.failsafes_after == walk.failsafes_before_term  # off by STOP, not by fail-safe
