@@ -417,6 +417,40 @@ cues:
       repeat_interval_s: 0.0
       elevation_pitch_factor: 1.0
       phrase: sound back
+    imu_offline:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 300.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: tilt sensor offline
+    imu_restored:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 660.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: tilt sensor back
 
 audio:
   backend: simpleaudio

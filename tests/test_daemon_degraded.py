@@ -336,3 +336,54 @@ def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Pat
     assert summary["degraded_at_end"] == ["vision offline", "camera misaligned (recalibrate)"]
     assert summary["frames_processed"] >= 10  # it kept measuring, and did not stop
     assert summary["stereo_rows"]["misaligned"] and not summary["stereo_rows"]["corrected"]
+
+
+def test_an_imu_unplugged_mid_walk_is_announced_and_so_is_its_return(tmp_path: Path) -> None:
+    """The iio IMU backend on a device folder the test writes (a kernel IIO driver's files):
+    unplugged while the daemon walks, the walker hears that the tilt sensor is offline (the up
+    then comes from each cloud); plugged back, that it is back."""
+    from iio_device import make_device, still_gravity
+
+    sysfs = tmp_path / "iio"
+    _, accel = still_gravity(30.0)  # the simulated eyepiece's pitch
+    make_device(sysfs, 0, "bmi160", accel)
+    config = tmp_path / "wearaid.yaml"
+    config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
+                      f"imu:\n  backend: iio\n  iio: {{device: bmi160, sysfs_root: {sysfs}, "
+                      "stale_s: 0.2}\n", encoding="utf-8")
+    out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",
+         "flat_sidewalk", "--duration", "6", "--out", str(out), "--log", str(log)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 90.0
+        while not any(r["event"] == "ready" for r in _jsonl(log)):
+            assert time.monotonic() < deadline and proc.poll() is None, "no ready"
+            time.sleep(0.1)
+        time.sleep(0.5)
+        saved = tmp_path / "unplugged"
+        (sysfs / "iio:device0").rename(saved)  # the cable pulled
+        deadline = time.monotonic() + 5.0
+        while not any(r["event"] == "imu_offline" for r in _jsonl(log)):
+            assert time.monotonic() < deadline and proc.poll() is None, "no imu_offline"
+            time.sleep(0.1)
+        saved.rename(sysfs / "iio:device0")  # and plugged back
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr[-2000:]
+    records = _jsonl(log)
+    events = [r["event"] for r in records]
+    assert events.index("imu_offline") < events.index("imu_restored")
+    failing = next(r for r in records if r["event"] == "imu_offline")
+    assert failing["level"] == "error"
+    heard = [r["key"] for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
+    assert heard.count("imu_offline") == 1 and heard.count("imu_restored") == 1
+    assert heard.index("imu_offline") < heard.index("imu_restored")
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["degraded_at_end"] == []
+    assert summary["frames_processed"] >= 10

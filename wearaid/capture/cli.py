@@ -20,7 +20,7 @@ _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".p
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``wearaid calibrate`` and ``wearaid record``."""
+    """Add ``wearaid calibrate``, ``wearaid record`` and ``wearaid imu``."""
     cal = sub.add_parser(
         "calibrate",
         help="stereo calibration from chessboard views (two image folders or a side-by-side video)",
@@ -77,6 +77,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     rec.add_argument("--json", action="store_true", help="print the summary as JSON")
     rec.set_defaults(func=_record)
+
+    imu = sub.add_parser(
+        "imu",
+        help="check the configured IMU: the eyepiece's pitch and roll it reads",
+        description="Read the configured IMU (imu.backend) for a few seconds and print the "
+        "eyepiece's pitch (degrees down) and roll (degrees, right side down) from its up "
+        "vector: held level and looking ahead it should read 0 and 0; a wrong "
+        "imu.iio.camera_from_imu shows as a large or swapped angle.",
+    )
+    imu.add_argument("--config", metavar="PATH", help="config file (default config/default.yaml)")
+    imu.add_argument("--seconds", type=float, default=3.0, metavar="S",
+                     help="how long to read (default 3)")
+    imu.add_argument("--json", action="store_true", help="print the summary as JSON")
+    imu.set_defaults(func=_imu)
 
 
 def _load_config(path: str | None) -> Any:
@@ -368,3 +382,68 @@ def _record(args: argparse.Namespace) -> int:
         print(f"ended by         {summary.ended_by}")
         print(f"calibration      {'stored' if calibration is not None else 'none'}")
     return 0
+
+
+def pitch_roll_deg(up: NDArray[np.float64]) -> tuple[float, float]:
+    """The eyepiece's pitch (down positive) and roll (right side down positive) from the up
+    vector in the camera frame (x right, y down, z forward)."""
+    pitch = math.degrees(math.atan2(-float(up[2]), -float(up[1])))
+    roll = -math.degrees(math.asin(max(-1.0, min(1.0, float(up[0])))))
+    return pitch, roll
+
+
+def _imu(args: argparse.Namespace) -> int:
+    import time
+
+    from wearaid.capture.registry import open_imu
+    from wearaid.errors import DeviceError
+
+    config = _load_config(args.config)
+    backend = config.imu.backend
+    if backend in ("none", "sim", "replay"):
+        raise ConfigError(
+            f"imu.backend: {backend!r}: no device to check (sim and replay follow their "
+            "camera's frames, none has no IMU); set imu.backend: iio and imu.iio.device"
+        )
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ConfigError(f"--seconds: expected seconds > 0, got {args.seconds!r}")
+    imu = open_imu(config)
+    assert imu is not None
+    pitches: list[float] = []
+    rolls: list[float] = []
+    failures: list[str] = []
+    end = time.monotonic() + args.seconds
+    with imu:
+        while time.monotonic() < end:
+            try:
+                sample = imu.read()
+                if sample is None:
+                    raise DeviceError("no sample yet")
+            except DeviceError as exc:
+                failures.append(str(exc))
+                print(f"imu: read failed: {exc}", file=sys.stderr)
+            else:
+                pitch, roll = pitch_roll_deg(sample.up)
+                pitches.append(pitch)
+                rolls.append(roll)
+                print(f"imu: up {np.round(sample.up, 4).tolist()}  pitch {pitch:6.2f} deg  "
+                      f"roll {roll:6.2f} deg", file=sys.stderr)
+            time.sleep(0.1)
+
+    def spread(values: list[float]) -> dict[str, float]:
+        if not values:
+            return {"mean": float("nan"), "min": float("nan"), "max": float("nan")}
+        return {"mean": float(np.mean(values)), "min": min(values), "max": max(values)}
+
+    report = {"backend": backend, "samples": len(pitches), "failed": len(failures),
+              "pitch_deg": spread(pitches), "roll_deg": spread(rolls),
+              "last_failure": failures[-1] if failures else ""}
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{'':10s}  {'mean':>8s}  {'min':>8s}  {'max':>8s}")
+        for key, label in (("pitch_deg", "pitch deg"), ("roll_deg", "roll deg")):
+            r = report[key]
+            print(f"{label:10s}  {r['mean']:8.2f}  {r['min']:8.2f}  {r['max']:8.2f}")
+        print(f"samples {len(pitches)}, failed reads {len(failures)}")
+    return 0 if pitches else 1

@@ -213,12 +213,73 @@ class CameraConfig:
     )
 
 
+Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float],
+                tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class IioImuConfig:
+    """An IMU read through the Linux Industrial I/O sysfs interface (``imu.backend: iio``).
+
+    Any accelerometer (and, optionally, gyroscope) with a kernel IIO driver (BMI160, BMI088,
+    MPU-6050, LSM6DS3, ADXL345, ...) shows up as ``/sys/bus/iio/devices/iio:deviceN`` with
+    ``in_accel_{x,y,z}_raw`` and a scale; ``in_anglvel_*`` where it has a gyroscope.
+    """
+
+    device: str = param(
+        "", help="the IIO device: its sysfs directory (/sys/bus/iio/devices/iio:device0) or the "
+        "name in its 'name' file (bmi160); the accelerometer's, and the gyroscope's if separate",
+    )
+    gyro_device: str = param(
+        "", help="the gyroscope's IIO device where it is a separate one; empty: the same device "
+        "(or none, if it has no in_anglvel channels: the accelerometer alone, low-passed)",
+    )
+    sysfs_root: str = param(
+        "/sys/bus/iio/devices", help="where IIO devices are listed (a device given by name is "
+        "looked for here)",
+    )
+    camera_from_imu: Matrix3 = param(
+        ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+        help="rotation taking a vector in the IMU's axes to the left camera's (x right, y down, "
+        "z forward): rows are the camera's axes in IMU coordinates; orthonormal, determinant +1",
+    )
+    rate_hz: float = param(100.0, help="how often the channels are read", unit="Hz", min=1.0,
+                           max=2000.0)
+    filter_tau_s: float = param(
+        1.0, help="time constant with which the accelerometer's gravity corrects the gyroscope's "
+        "(without a gyroscope: the accelerometer's low-pass)", unit="s", min=0.0, max=60.0,
+    )
+    accel_tolerance_g: float = param(
+        0.15, help="accelerometer samples further than this from 1 g (a footfall's jolt) leave "
+        "the estimate to the gyroscope", unit="g", min=0.01, max=1.0,
+    )
+    stale_s: float = param(
+        0.5, help="a read fails (the walker is told the IMU is offline) when no sample has "
+        "been read for this long", unit="s", min=0.05, max=10.0,
+    )
+
+    def __post_init__(self) -> None:
+        m = [list(r) for r in self.camera_from_imu]
+        gram = [[sum(m[i][k] * m[j][k] for k in range(3)) for j in range(3)] for i in range(3)]
+        off = max(abs(gram[i][j] - (1.0 if i == j else 0.0)) for i in range(3) for j in range(3))
+        det = (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+               - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+               + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+        if off > 1e-3 or det < 0:
+            raise ValueError(
+                f"camera_from_imu: expected a rotation (orthonormal rows, determinant +1), got "
+                f"{[list(r) for r in self.camera_from_imu]} (rows off orthonormal by {off:.3g}, "
+                f"determinant {det:.3g})"
+            )
+
+
 @dataclass(frozen=True)
 class ImuConfig:
     """Which IMU backend gives the gravity-up vector."""
 
     backend: str = param(
         "none",
-        help="IMU backend: sim, replay (the up vectors of the replayed recording) or none "
-        "(up estimated from the data)",
+        help="IMU backend: iio (a Linux IIO accelerometer/gyroscope), sim, replay (the up "
+        "vectors of the replayed recording) or none (up estimated from the data)",
     )
+    iio: IioImuConfig = param(factory=IioImuConfig, help="the iio backend's device and filter")

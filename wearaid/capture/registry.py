@@ -17,6 +17,7 @@ CAMERA_BACKENDS = {
 #: imu.backend -> factory ``(config: Config, **options) -> Imu | None``; sim and replay take
 #: ``camera=`` (the camera whose frames they accompany)
 IMU_BACKENDS = {
+    "iio": "wearaid.capture.iio:open_iio_imu",
     "sim": "wearaid.sim.camera:open_sim_imu",
     "none": "wearaid.capture.imu:open_no_imu",
     "replay": "wearaid.capture.imu:open_replay_imu",

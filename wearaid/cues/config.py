@@ -24,6 +24,8 @@ STATUS_CUES: tuple[str, ...] = (
     "belt_offline",
     "belt_restored",
     "audio_restored",
+    "imu_offline",
+    "imu_restored",
 )
 
 #: Every profile name a complete configuration has.
@@ -352,6 +354,8 @@ def default_profiles() -> dict[str, CueProfile]:
         "belt_offline": announce(300.0, "belt offline"),
         "belt_restored": announce(660.0, "belt back"),
         "audio_restored": announce(660.0, "sound back"),
+        "imu_offline": announce(300.0, "tilt sensor offline"),
+        "imu_restored": announce(660.0, "tilt sensor back"),
     }
 
 

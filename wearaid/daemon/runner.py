@@ -258,6 +258,7 @@ class Daemon:
         self._belt: HapticBelt | None = None
         self._belt_state = BeltPolicyState()
         self._belt_link_state: LinkState | None = None
+        self._imu_told_failing = False  # the walker was told the IMU is offline
         self._belt_queue: queue.SimpleQueue[LinkState | HapticBelt | DeviceError] = (
             queue.SimpleQueue()
         )
@@ -709,6 +710,7 @@ class Daemon:
         if audio_due and self._open_audio(first=False):
             self._announce("audio_restored", now)
         self._supervise_emulator(now)
+        self._check_imu(now)
         if self._reload_requested and self._reload_thread is None:
             self._reload_requested = False
             self._begin_reload()
@@ -841,6 +843,20 @@ class Daemon:
         elif previous is LinkState.LOST:
             self._belt_state = BeltPolicyState()  # resend what is due, the belt forgot it
             self._announce("belt_restored", now)
+
+    def _check_imu(self, now: float) -> None:
+        """Tell the walker when the IMU's reads start failing (the up then comes from each
+        cloud, less sure on a flight's approach) and when they come back."""
+        failing = self._grabber is not None and self._grabber.imu_failing
+        if failing == self._imu_told_failing:
+            return
+        self._imu_told_failing = failing
+        if failing:
+            self.log.error("imu_offline", note="up estimated from each cloud; walker told")
+            self._announce("imu_offline", now)
+        else:
+            self.log.info("imu_restored")
+            self._announce("imu_restored", now)
 
     def _supervise_emulator(self, now: float) -> None:
         """Simulated belt only: plug a dead emulator back in, as a walker would the cable."""

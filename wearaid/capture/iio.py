@@ -1,0 +1,294 @@
+"""The ``iio`` IMU backend: gravity from a Linux Industrial I/O accelerometer (and gyroscope).
+
+An IMU with a kernel IIO driver appears as ``/sys/bus/iio/devices/iio:deviceN``; each channel's
+value is ``(raw + offset) * scale`` (the sysfs ABI: acceleration in m/s², angular velocity in
+rad/s), from ``in_accel_x_raw`` and ``in_accel_scale`` (or ``in_accel_x_scale``), likewise
+``in_anglvel_*``. A thread reads them at ``rate_hz`` and fuses them with a complementary filter:
+
+- the gyroscope carries the up between samples: a body turning at ω sees a world-fixed vector
+  turn by ``-ω dt``;
+- an accelerometer at rest reads the specific force, ``+g`` along up, so each sample within
+  ``accel_tolerance_g`` of 1 g pulls the up toward its direction with weight
+  ``dt / (filter_tau_s + dt)``. A footfall's jolt (well off 1 g) corrects nothing; the walk's
+  smaller accelerations average out over the time constant.
+
+Without a gyroscope the filter is the accelerometer's low-pass alone (it then lags the head).
+The up is turned into the camera's frame by ``camera_from_imu``. A read raises
+:class:`~wearaid.errors.DeviceError` once no good sample has come for ``stale_s`` (the device
+unplugged, its files unreadable, its values not numbers), naming the file and what was in it:
+the daemon then tells the walker the IMU is offline and estimates up from the cloud.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wearaid.capture.base import Imu, ImuSample
+from wearaid.capture.config import IioImuConfig
+from wearaid.errors import ConfigError, DataError, DeviceError
+
+STANDARD_GRAVITY_MPS2 = 9.80665
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class VectorChannel:
+    """The three axes of one IIO channel type: value = (raw + offset) * scale."""
+
+    raw: tuple[Path, Path, Path]
+    scale: tuple[float, float, float]
+    offset: tuple[float, float, float]
+
+    def read(self) -> NDArray[np.float64]:
+        """The current value of the three axes (a DataError names a file holding no number,
+        a DeviceError one that cannot be read)."""
+        raw = [read_number(p) for p in self.raw]
+        return np.array([(r + o) * s for r, o, s in zip(raw, self.offset, self.scale,
+                                                         strict=True)])
+
+
+def read_number(path: Path) -> float:
+    """One sysfs attribute as a number."""
+    try:
+        text = path.read_text(encoding="ascii", errors="replace")
+    except OSError as exc:
+        raise DeviceError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    try:
+        value = float(text.strip())
+    except ValueError:
+        raise DataError(f"{path}: expected a number, got {text[:40]!r}") from None
+    if not math.isfinite(value):
+        raise DataError(f"{path}: expected a finite number, got {text.strip()[:40]!r}")
+    return value
+
+
+def find_device(spec: str, root: Path, key: str) -> Path:
+    """The IIO device directory ``spec`` names (a path, or the content of a device's
+    ``name`` file under ``root``); a ConfigError names ``key`` and what was found."""
+    if not spec:
+        raise ConfigError(f"{key}: empty; give the IIO device's directory or name "
+                          f"({_listing(root)})")
+    if spec.startswith("/"):
+        path = Path(spec)
+        if not path.is_dir():
+            raise ConfigError(f"{key}: {spec!r}: no such IIO device directory "
+                              f"({_listing(root)})")
+        return path
+    for name, path in _named_devices(root):
+        if name == spec:
+            return path
+    raise ConfigError(f"{key}: no IIO device named {spec!r} ({_listing(root)})")
+
+
+def _named_devices(root: Path) -> list[tuple[str, Path]]:
+    try:
+        entries = sorted(p for p in root.iterdir() if p.is_dir())
+    except OSError:
+        return []
+    found = []
+    for path in entries:
+        try:
+            found.append(((path / "name").read_text(encoding="utf-8").strip(), path))
+        except OSError:
+            continue
+    return found
+
+
+def _listing(root: Path) -> str:
+    named = _named_devices(root)
+    if not named:
+        return f"no IIO devices under {root}"
+    return f"under {root}: " + ", ".join(f"{p.name} ({n})" for n, p in named)
+
+
+def vector_channel(device: Path, kind: str) -> VectorChannel | None:
+    """The ``in_<kind>_{x,y,z}`` channel of a device; None where it has none."""
+    raw = tuple(device / f"in_{kind}_{a}_raw" for a in AXES)
+    if not all(p.exists() for p in raw):
+        return None
+
+    def attribute(what: str, axis: str, default: float | None) -> float:
+        for name in (f"in_{kind}_{axis}_{what}", f"in_{kind}_{what}"):
+            if (device / name).exists():
+                return read_number(device / name)
+        if default is None:
+            raise DeviceError(f"{device}: has in_{kind}_{axis}_raw but neither "
+                              f"in_{kind}_{axis}_{what} nor in_{kind}_{what}")
+        return default
+
+    return VectorChannel(
+        raw=(raw[0], raw[1], raw[2]),
+        scale=(attribute("scale", "x", None), attribute("scale", "y", None),
+               attribute("scale", "z", None)),
+        offset=(attribute("offset", "x", 0.0), attribute("offset", "y", 0.0),
+                attribute("offset", "z", 0.0)),
+    )
+
+
+def rotate(v: NDArray[np.float64], rotvec: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``v`` turned by the rotation vector ``rotvec`` (axis times angle, Rodrigues)."""
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return v
+    k = rotvec / angle
+    c, s = math.cos(angle), math.sin(angle)
+    out: NDArray[np.float64] = v * c + np.cross(k, v) * s + k * float(k @ v) * (1.0 - c)
+    return out
+
+
+def fuse_up(
+    up: NDArray[np.float64], accel: NDArray[np.float64] | None, gyro: NDArray[np.float64] | None,
+    dt_s: float, tau_s: float, tolerance_g: float,
+) -> NDArray[np.float64]:
+    """One complementary-filter step of the unit up vector in the IMU's axes.
+
+    Parameters
+    ----------
+    up : the up before the step
+    accel : the accelerometer's reading (m/s², the specific force), or None
+    gyro : the gyroscope's (rad/s, the body's rotation in its own axes), or None
+    dt_s : time since the previous step
+    tau_s : the accelerometer's time constant (0: each good sample replaces the up)
+    tolerance_g : samples further than this from 1 g do not correct
+    """
+    if gyro is not None:
+        up = rotate(up, -gyro * dt_s)
+    if accel is not None:
+        norm = float(np.linalg.norm(accel))
+        if abs(norm / STANDARD_GRAVITY_MPS2 - 1.0) <= tolerance_g:
+            alpha = dt_s / (tau_s + dt_s) if tau_s + dt_s > 0 else 1.0
+            up = (1.0 - alpha) * up + alpha * (accel / norm)
+    out: NDArray[np.float64] = up / np.linalg.norm(up)
+    return out
+
+
+class IioImu(Imu):
+    """The gravity-up of an IIO accelerometer (and gyroscope), fused in a thread.
+
+    Parameters
+    ----------
+    accel : the accelerometer channel
+    gyro : the gyroscope channel, or None
+    config : the ``imu.iio`` settings
+    where : the device, for messages
+    clock : monotonic seconds (tests may pass their own)
+
+    Raises
+    ------
+    DeviceError
+        The first reading failed, or was not near 1 g (the device is not at rest enough to
+        start, or its scale is wrong).
+    """
+
+    def __init__(self, accel: VectorChannel, gyro: VectorChannel | None, config: IioImuConfig,
+                 where: str, clock: Callable[[], float] = time.monotonic) -> None:
+        self._accel, self._gyro, self._config, self._where = accel, gyro, config, where
+        self._clock = clock
+        self._rotation = np.array(config.camera_from_imu, dtype=np.float64)
+        try:
+            first = accel.read()
+        except DataError as exc:
+            raise DeviceError(f"imu: {where}: {exc}") from exc
+        norm = float(np.linalg.norm(first))
+        if not 0.5 <= norm / STANDARD_GRAVITY_MPS2 <= 1.5:
+            raise DeviceError(
+                f"imu: {where}: the accelerometer reads {norm:.2f} m/s² ({first.round(3).tolist()}"
+                f"), not about 1 g ({STANDARD_GRAVITY_MPS2} m/s²): check in_accel_scale, or "
+                "hold the eyepiece still while it starts")
+        self._up = first / norm
+        self._t_ok = clock()
+        self._last_error = ""
+        self.errors = 0  # samples that failed to read
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="imu-iio", daemon=True)
+        self._thread.start()
+
+    def _step(self, t_prev: float) -> float:
+        accel = self._accel.read()
+        gyro = self._gyro.read() if self._gyro is not None else None
+        now = self._clock()
+        dt = min(max(now - t_prev, 0.0), 0.5)
+        with self._lock:
+            self._up = fuse_up(self._up, accel, gyro, dt, self._config.filter_tau_s,
+                               self._config.accel_tolerance_g)
+            self._t_ok = now
+        return now
+
+    def _run(self) -> None:
+        period = 1.0 / self._config.rate_hz
+        t_prev = self._t_ok
+        while not self._stop.wait(period):
+            try:
+                t_prev = self._step(t_prev)
+            except (DeviceError, DataError) as exc:
+                with self._lock:
+                    self.errors += 1
+                    self._last_error = str(exc)
+
+    def read(self) -> ImuSample:
+        """The newest fused up, in the camera's frame.
+
+        Raises
+        ------
+        DeviceError
+            No good sample for ``stale_s`` (the last error says why).
+        """
+        with self._lock:
+            up, t_ok, error = self._up.copy(), self._t_ok, self._last_error
+        age = self._clock() - t_ok
+        if age > self._config.stale_s or not self._thread.is_alive():
+            why = error or "the reading thread stopped"
+            raise DeviceError(f"imu: {self._where}: no good sample for {age:.2f} s: {why}")
+        cam = self._rotation @ up
+        return ImuSample(t_s=t_ok, up=cam / np.linalg.norm(cam))
+
+    def close(self) -> None:
+        """Stop the reading thread; safe to call twice."""
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+
+
+def open_iio_imu(config: Any, **_options: Any) -> IioImu:
+    """The ``iio`` IMU backend: ``config.imu.iio`` names the device.
+
+    Raises
+    ------
+    ConfigError
+        The device is not found (the message lists the IIO devices there are), or has no
+        accelerometer.
+    DeviceError
+        Its files cannot be read, or its first reading is not about 1 g.
+    """
+    cfg: IioImuConfig = config.imu.iio
+    try:
+        return _open(cfg)
+    except DataError as exc:  # a scale or offset file holding no number
+        raise DeviceError(f"imu: {exc}") from exc
+
+
+def _open(cfg: IioImuConfig) -> IioImu:
+    root = Path(cfg.sysfs_root)
+    accel_dir = find_device(cfg.device, root, "imu.iio.device")
+    accel = vector_channel(accel_dir, "accel")
+    if accel is None:
+        raise ConfigError(f"imu.iio.device: {cfg.device!r} ({accel_dir}) has no accelerometer "
+                          "(no in_accel_x_raw, in_accel_y_raw, in_accel_z_raw)")
+    gyro_dir = find_device(cfg.gyro_device, root, "imu.iio.gyro_device") \
+        if cfg.gyro_device else accel_dir
+    gyro = vector_channel(gyro_dir, "anglvel")
+    if gyro is None and cfg.gyro_device:
+        raise ConfigError(f"imu.iio.gyro_device: {cfg.gyro_device!r} ({gyro_dir}) has no "
+                          "gyroscope (no in_anglvel_x_raw, in_anglvel_y_raw, in_anglvel_z_raw)")
+    where = str(accel_dir) if gyro_dir == accel_dir else f"{accel_dir} + {gyro_dir}"
+    return IioImu(accel, gyro, cfg, where)
