@@ -32,6 +32,11 @@ camera:
     video_frame_step: 15
 
 imu:
+  # none: up is estimated from each cloud (on a flight's approach it can be 20 deg off: see the
+  # README, "The IMU"). A wearable with an IIO accelerometer/gyroscope should say, e.g.:
+  #   backend: iio
+  #   iio: {device: bmi160, camera_from_imu: [[0, -1, 0], [0, 0, -1], [1, 0, 0]]}
+  # and check it with `wearaid imu --config /etc/wearaid/wearaid.yaml`.
   backend: none
 
 sim:

@@ -633,6 +633,9 @@ def test_a_walk_up_stairs_without_an_imu_estimates_up_and_warns() -> None:
     assert measures["recall"] == 1.0
     assert measures["false_alarms"] <= 1
     assert measures["first_detection_m"] >= 3.0
+    # the stream's up against the simulator's gravity, every frame (seed 0: p95 2.26 deg)
+    up = measures["up_error_deg"]
+    assert up["frames"] == measures["frames"] and up["p95"] < 3.0
 
 
 def test_the_640_eyepiece_counts_a_flight_down() -> None:

@@ -212,11 +212,11 @@ def _eval_hazards(args: argparse.Namespace) -> int:
                  for p in report.get("per_seed", [])]
         rows.append({"name": "overall", **report["overall"]})
         table = [[s["name"]] + [_fmt(s[k], 2) for k in keys]
-                 + [_offset_text(s.get("disparity_offset_px")),
+                 + [_up_text(s.get("up_error_deg")), _offset_text(s.get("disparity_offset_px")),
                     " ".join(s.get("missed", [])) or "-"] for s in rows]
         print_table(["scenario", "recall", "precision", "FA/min", "first m", "dist err m",
-                     "bear err deg", "height err m", "stairs ok", "offset px", "missed"],
-                    table)
+                     "bear err deg", "height err m", "stairs ok", "up deg p95/max",
+                     "offset px", "missed"], table)
         o = report["overall"]
         print(f"missed falls: {o['missed_falls']}; steps first reported at >= "
               f"{_fmt(o['steps_first_detection_min_m'], 2)} m; false alarms on hazard-free "
@@ -226,6 +226,11 @@ def _eval_hazards(args: argparse.Namespace) -> int:
         print("offset px: the disparity offset each walk's stream read off its ground at the "
               f"end (depth.offset_*); beyond {config.depth.offset_max_px:g} px: "
               f"{', '.join(drifted) or 'none'}")
+        up = o.get("up_error_deg")
+        if up is not None:
+            print(f"up deg: the stream's up against gravity over {up['frames']} frames: mean "
+                  f"{up['mean']:.2f}, p95 {up['p95']:.2f}, max {up['max']:.2f}; "
+                  f"{up['over_3deg']} frames beyond 3 deg")
     for fr in frame_reports:
         print(f"{fr['name']}:")
         print_table(["type", "distance m", "bearing deg", "height m", "steps", "riser m",
@@ -236,6 +241,10 @@ def _eval_hazards(args: argparse.Namespace) -> int:
                       _fmt(h["tread_m"] if h["tread_m"] is not None else float("nan"))]
                      for h in fr["hazards"]])
     return 0
+
+
+def _up_text(up: dict[str, Any] | None) -> str:
+    return "-" if up is None else f"{up['p95']:.1f}/{up['max']:.1f}"
 
 
 def _offset_text(offset_px: float | None) -> str:

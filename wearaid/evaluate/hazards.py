@@ -168,6 +168,7 @@ def evaluate_walk(
     first_report: dict[int, tuple[float, Hazard]] = {}  # when and where each was first reported
     min_distance = [math.inf] * len(scenario.expect)
     ms: list[float] = []
+    up_errors: list[float] = []  # the stream's up against the truth's, each frame that has it
     t_last = 0.0
     offset_px: float | None = None  # the stream's disparity offset at the walk's end
     camera: Any
@@ -190,6 +191,9 @@ def evaluate_walk(
                 sample = imu.read()
             result = pipeline.process(frame, sample.up if sample is not None else None)
             ms.append(result.timings_ms["total"])
+            if frame.truth is not None:
+                cos = float(np.clip(result.model.up @ frame.truth.up, -1.0, 1.0))
+                up_errors.append(math.degrees(math.acos(cos)))
             offset_px = result.offset.estimate
             expected = expected_hazards_at(scenario, frame.source_t_s, config.sim)
             for i, e in enumerate(expected):
@@ -217,9 +221,24 @@ def evaluate_walk(
     measures["frames"] = len(ms)
     measures["median_ms"] = _median(ms)
     measures["disparity_offset_px"] = offset_px
+    measures["up_error_deg"] = up_error_summary(up_errors)
     raw = {"types": types, "min_distance": min_distance, "matches": matches, "tracks": tracks,
-           "minutes": minutes, "name": scenario.name}
+           "minutes": minutes, "name": scenario.name, "up_errors": up_errors}
     return measures, raw
+
+
+#: A frame whose up is further than this from gravity counts in ``up_error_deg.over_3deg``:
+#: 3 degrees tilts a level 3 m ahead by 16 cm, a step's height.
+UP_ERROR_LIMIT_DEG = 3.0
+
+
+def up_error_summary(errors: Sequence[float]) -> dict[str, Any] | None:
+    """The stream's up error over a walk's frames (degrees; None without truth)."""
+    if not errors:
+        return None
+    e = np.asarray(errors, dtype=np.float64)
+    return {"frames": len(e), "mean": float(e.mean()), "p95": float(np.percentile(e, 95)),
+            "max": float(e.max()), "over_3deg": int((e > UP_ERROR_LIMIT_DEG).sum())}
 
 
 def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -240,6 +259,7 @@ def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
         tracks.update({t + 1_000_000 * k: h for t, h in raw["tracks"].items()})
         minutes += raw["minutes"]
     out = scenario_measures(len(types), types, min_distance, matches, tracks, minutes)
+    out["up_error_deg"] = up_error_summary([e for r in raws for e in r.get("up_errors", [])])
     falls = [i for i, t in enumerate(types) if t in ("step_down", "stairs_down", "drop_off")]
     out["missed_falls"] = sum(1 for i in falls if not any(m.expected == i for m in matches))
     steps = [i for i, t in enumerate(types) if t in ("step_up", "step_down", "stairs_up",
