@@ -377,6 +377,7 @@ def test_an_imu_unplugged_mid_walk_is_announced_and_so_is_its_return(tmp_path: P
             proc.wait()
     assert proc.returncode == 0, stderr[-2000:]
     records = _jsonl(log)
+    assert next(r for r in records if r["event"] == "starting")["imu"] == "iio"
     events = [r["event"] for r in records]
     assert events.index("imu_offline") < events.index("imu_restored")
     failing = next(r for r in records if r["event"] == "imu_offline")

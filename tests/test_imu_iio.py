@@ -62,6 +62,18 @@ def test_a_still_eyepiece_reads_its_pitch_through_the_mount(tmp_path: Path) -> N
         assert wait_for(lambda: angle_deg(imu.read().up, up_45) < 0.5, 5.0)
 
 
+def test_without_a_gyroscope_the_accelerometer_is_followed_at_its_own_time_constant(
+    tmp_path: Path,
+) -> None:
+    _, accel = still_gravity(30.0)
+    device = make_device(tmp_path, 0, "bmi160", accel, gyro=False)
+    with open_imu(config(tmp_path)) as imu:  # filter_tau_s 1 s, accel_only_tau_s 0.02 s
+        up_45, accel_45 = still_gravity(45.0)
+        write_accel(device, accel_45)
+        # 15 degrees to within 0.5 at 0.02 s: a few samples (at 1 s it would take 3.4 s)
+        assert wait_for(lambda: angle_deg(imu.read().up, up_45) < 0.5, 1.0)
+
+
 def test_a_device_is_found_by_name_and_a_wrong_name_lists_those_there_are(
     tmp_path: Path,
 ) -> None:

@@ -246,8 +246,12 @@ class IioImuConfig:
     rate_hz: float = param(100.0, help="how often the channels are read", unit="Hz", min=1.0,
                            max=2000.0)
     filter_tau_s: float = param(
-        1.0, help="time constant with which the accelerometer's gravity corrects the gyroscope's "
-        "(without a gyroscope: the accelerometer's low-pass)", unit="s", min=0.0, max=60.0,
+        1.0, help="time constant with which the accelerometer's gravity corrects the "
+        "gyroscope's", unit="s", min=0.0, max=60.0,
+    )
+    accel_only_tau_s: float = param(
+        0.02, help="without a gyroscope: the time constant of the accelerometer's low-pass "
+        "(longer lags a nod more than it calms the gait's sway)", unit="s", min=0.0, max=60.0,
     )
     accel_tolerance_g: float = param(
         0.15, help="accelerometer samples further than this from 1 g (a footfall's jolt) leave "

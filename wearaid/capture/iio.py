@@ -12,7 +12,8 @@ rad/s), from ``in_accel_x_raw`` and ``in_accel_scale`` (or ``in_accel_x_scale``)
   ``dt / (filter_tau_s + dt)``. A footfall's jolt (well off 1 g) corrects nothing; the walk's
   smaller accelerations average out over the time constant.
 
-Without a gyroscope the filter is the accelerometer's low-pass alone (it then lags the head).
+Without a gyroscope the filter is the accelerometer's low-pass alone, with the shorter
+``accel_only_tau_s``: smoothing more lags a nod by more than it removes of the gait's sway.
 The up is turned into the camera's frame by ``camera_from_imu``. A read raises
 :class:`~wearaid.errors.DeviceError` once no good sample has come for ``stale_s`` (the device
 unplugged, its files unreadable, its values not numbers), naming the file and what was in it:
@@ -218,9 +219,9 @@ class IioImu(Imu):
         gyro = self._gyro.read() if self._gyro is not None else None
         now = self._clock()
         dt = min(max(now - t_prev, 0.0), 0.5)
+        tau = self._config.filter_tau_s if gyro is not None else self._config.accel_only_tau_s
         with self._lock:
-            self._up = fuse_up(self._up, accel, gyro, dt, self._config.filter_tau_s,
-                               self._config.accel_tolerance_g)
+            self._up = fuse_up(self._up, accel, gyro, dt, tau, self._config.accel_tolerance_g)
             self._t_ok = now
         return now
 

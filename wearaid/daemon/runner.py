@@ -335,7 +335,8 @@ class Daemon:
         cfg = self.config
         out = self.options.out_dir
         self.log.info("starting", config=str(self.options.config_path),
-                      camera=cfg.camera.backend, audio=cfg.audio.backend, belt=cfg.belt.port,
+                      camera=cfg.camera.backend, imu=cfg.imu.backend, audio=cfg.audio.backend,
+                      belt=cfg.belt.port,
                       out=str(out) if out else None, notify=self.notifier.enabled,
                       watchdog_s=self.notifier.watchdog_s)  # fmt: skip
         self.notifier.status("starting: opening the sound, the belt and the eyepiece")
