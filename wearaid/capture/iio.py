@@ -23,10 +23,10 @@ the daemon then tells the walker the IMU is offline and estimates up from the cl
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,22 +39,64 @@ from wearaid.errors import ConfigError, DataError, DeviceError
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 AXES = ("x", "y", "z")
+#: How often the reading thread checks that the device's files are still there (a read of an
+#: open file can outlive its device folder; sysfs's fail with ENODEV, a test's do not).
+CHECK_EVERY_S = 0.25
 
 
-@dataclass(frozen=True)
 class VectorChannel:
-    """The three axes of one IIO channel type: value = (raw + offset) * scale."""
+    """The three axes of one IIO channel type: value = (raw + offset) * scale.
 
-    raw: tuple[Path, Path, Path]
-    scale: tuple[float, float, float]
-    offset: tuple[float, float, float]
+    The raw files stay open and are re-read from offset 0 (as sysfs attributes are meant to
+    be: a twelfth of the cost of opening each); :meth:`check` stats them, so that a device
+    whose folder is gone fails even where an open file would still read.
+    """
+
+    def __init__(self, raw: tuple[Path, Path, Path], scale: tuple[float, float, float],
+                 offset: tuple[float, float, float]) -> None:
+        self.raw, self.scale, self.offset = raw, scale, offset
+        self._fds: list[int] = []
 
     def read(self) -> NDArray[np.float64]:
         """The current value of the three axes (a DataError names a file holding no number,
         a DeviceError one that cannot be read)."""
-        raw = [read_number(p) for p in self.raw]
-        return np.array([(r + o) * s for r, o, s in zip(raw, self.offset, self.scale,
-                                                         strict=True)])
+        if not self._fds:
+            self._open()
+        values = []
+        for path, fd, s, o in zip(self.raw, self._fds, self.scale, self.offset, strict=True):
+            try:
+                text = os.pread(fd, 64, 0)
+            except OSError as exc:
+                self.close()
+                raise DeviceError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+            values.append((parse_number(path, text.decode("ascii", errors="replace")) + o) * s)
+        return np.array(values)
+
+    def check(self) -> None:
+        """Raise DeviceError (and close the files) where a raw file is gone."""
+        for path in self.raw:
+            try:
+                os.stat(path)
+            except OSError as exc:
+                self.close()
+                raise DeviceError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+
+    def _open(self) -> None:
+        fds = []
+        try:
+            for path in self.raw:
+                fds.append(os.open(path, os.O_RDONLY))
+        except OSError as exc:
+            for fd in fds:
+                os.close(fd)
+            raise DeviceError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+        self._fds = fds
+
+    def close(self) -> None:
+        """Close the raw files (they are opened again by the next read)."""
+        fds, self._fds = self._fds, []
+        for fd in fds:
+            os.close(fd)
 
 
 def read_number(path: Path) -> float:
@@ -63,6 +105,11 @@ def read_number(path: Path) -> float:
         text = path.read_text(encoding="ascii", errors="replace")
     except OSError as exc:
         raise DeviceError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    return parse_number(path, text)
+
+
+def parse_number(path: Path, text: str) -> float:
+    """The number a sysfs attribute ``path`` held (a DataError names the file and the text)."""
     try:
         value = float(text.strip())
     except ValueError:
@@ -137,13 +184,17 @@ def vector_channel(device: Path, kind: str) -> VectorChannel | None:
 
 def rotate(v: NDArray[np.float64], rotvec: NDArray[np.float64]) -> NDArray[np.float64]:
     """``v`` turned by the rotation vector ``rotvec`` (axis times angle, Rodrigues)."""
-    angle = float(np.linalg.norm(rotvec))
+    rx, ry, rz = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
     if angle < 1e-12:
         return v
-    k = rotvec / angle
+    kx, ky, kz = rx / angle, ry / angle, rz / angle
+    vx, vy, vz = float(v[0]), float(v[1]), float(v[2])
     c, s = math.cos(angle), math.sin(angle)
-    out: NDArray[np.float64] = v * c + np.cross(k, v) * s + k * float(k @ v) * (1.0 - c)
-    return out
+    dot = (kx * vx + ky * vy + kz * vz) * (1.0 - c)
+    return np.array([vx * c + (ky * vz - kz * vy) * s + kx * dot,
+                     vy * c + (kz * vx - kx * vz) * s + ky * dot,
+                     vz * c + (kx * vy - ky * vx) * s + kz * dot])
 
 
 def fuse_up(
@@ -163,13 +214,17 @@ def fuse_up(
     """
     if gyro is not None:
         up = rotate(up, -gyro * dt_s)
+    ux, uy, uz = float(up[0]), float(up[1]), float(up[2])
     if accel is not None:
-        norm = float(np.linalg.norm(accel))
+        ax, ay, az = float(accel[0]), float(accel[1]), float(accel[2])
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
         if abs(norm / STANDARD_GRAVITY_MPS2 - 1.0) <= tolerance_g:
             alpha = dt_s / (tau_s + dt_s) if tau_s + dt_s > 0 else 1.0
-            up = (1.0 - alpha) * up + alpha * (accel / norm)
-    out: NDArray[np.float64] = up / np.linalg.norm(up)
-    return out
+            ux = (1.0 - alpha) * ux + alpha * ax / norm
+            uy = (1.0 - alpha) * uy + alpha * ay / norm
+            uz = (1.0 - alpha) * uz + alpha * az / norm
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    return np.array([ux / n, uy / n, uz / n])
 
 
 class IioImu(Imu):
@@ -198,9 +253,11 @@ class IioImu(Imu):
         try:
             first = accel.read()
         except DataError as exc:
+            accel.close()
             raise DeviceError(f"imu: {where}: {exc}") from exc
         norm = float(np.linalg.norm(first))
         if not 0.5 <= norm / STANDARD_GRAVITY_MPS2 <= 1.5:
+            accel.close()
             raise DeviceError(
                 f"imu: {where}: the accelerometer reads {norm:.2f} m/s² ({first.round(3).tolist()}"
                 f"), not about 1 g ({STANDARD_GRAVITY_MPS2} m/s²): check in_accel_scale, or "
@@ -228,8 +285,14 @@ class IioImu(Imu):
     def _run(self) -> None:
         period = 1.0 / self._config.rate_hz
         t_prev = self._t_ok
+        checked = t_prev
         while not self._stop.wait(period):
             try:
+                if t_prev - checked >= CHECK_EVERY_S:  # is the device still there?
+                    checked = t_prev
+                    for channel in (self._accel, self._gyro):
+                        if channel is not None:
+                            channel.check()
                 t_prev = self._step(t_prev)
             except (DeviceError, DataError) as exc:
                 with self._lock:
@@ -258,6 +321,10 @@ class IioImu(Imu):
         self._stop.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
+        if not self._thread.is_alive():
+            for channel in (self._accel, self._gyro):
+                if channel is not None:
+                    channel.close()
 
 
 def open_iio_imu(config: Any, **_options: Any) -> IioImu:
