@@ -175,6 +175,22 @@ def test_right_camera_is_darker_and_noise_is_seeded() -> None:
     assert np.linalg.norm(a.up_imu) == pytest.approx(1.0)
 
 
+def test_an_imu_mounted_wrong_reads_its_mount_error_as_pitch() -> None:
+    """sim.noise.imu_mount_error_deg: an IMU whose camera_from_imu was set 2 degrees off."""
+    from wearaid.capture.cli import pitch_roll_deg
+
+    exact = SimConfig(noise=SimNoiseConfig(imu_sigma_deg=0.0))
+    wrong = SimConfig(noise=SimNoiseConfig(imu_sigma_deg=0.0, imu_mount_error_deg=(2.0, 0.0)))
+    scenario = _scenario([])
+    for t in (0.3, 1.1):
+        a, b = render_frame(scenario, t, exact, seed=4), render_frame(scenario, t, wrong, seed=4)
+        assert np.allclose(a.up_imu, a.up_true) and np.allclose(b.up_true, a.up_true)
+        pitch_a, roll_a = pitch_roll_deg(a.up_imu)
+        pitch_b, roll_b = pitch_roll_deg(b.up_imu)
+        assert pitch_b - pitch_a == pytest.approx(2.0, abs=1e-6)
+        assert roll_b == pytest.approx(roll_a, abs=0.1)
+
+
 def test_up_is_gravity_in_the_camera_frame() -> None:
     sim = SimConfig()
     frame = render_frame(_scenario([]), 0.0, sim, seed=0)

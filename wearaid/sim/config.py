@@ -47,6 +47,11 @@ class SimNoiseConfig:
     imu_sigma_deg: float = param(
         1.0, help="noise of the IMU's gravity direction", unit="deg", min=0.0, max=20.0
     )
+    imu_mount_error_deg: tuple[float, float] = param(
+        (0.0, 0.0), help="a constant error of the IMU's mounting (imu.iio.camera_from_imu set "
+        "wrong): its up turned about the camera's x axis (pitch) and z axis (roll)",
+        unit="deg", min=-30.0, max=30.0,
+    )
     blur_sigma_px: float = param(
         0.6,
         help="optical blur (Gaussian PSF) of both cameras; also softens aliased silhouettes",

@@ -614,7 +614,8 @@ class Renderer:
         labels = np.where(valid, self.label[np.maximum(hit, 0)], LABEL_NONE).astype(np.uint8)
         planes = np.where(valid, self.plane[np.maximum(hit, 0)], -1).astype(np.int32)
         up_true = up_in_camera(pose)
-        up_imu = _tilted(up_true, math.radians(noise.imu_sigma_deg), rng)
+        up_imu = _tilted(_mount_error(up_true, noise.imu_mount_error_deg),
+                         math.radians(noise.imu_sigma_deg), rng)
         return RenderedFrame(
             left=left,
             right=right,
@@ -705,6 +706,19 @@ def _jpeg(image: NDArray[np.uint8], quality: int) -> NDArray[np.uint8]:
     if not ok:
         raise RuntimeError("sim: OpenCV could not encode a JPEG")
     return np.asarray(cv2.imdecode(data, cv2.IMREAD_GRAYSCALE), dtype=np.uint8)
+
+
+def _mount_error(up: NDArray[np.float64], pitch_roll_deg: tuple[float, float]) -> (
+    NDArray[np.float64]
+):
+    """``up`` turned about the camera's x axis by the pitch, then its z axis by the roll."""
+    pitch, roll = (math.radians(a) for a in pitch_roll_deg)
+    if pitch == 0.0 and roll == 0.0:
+        return up
+    cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
+    about_x = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
+    about_z = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(about_z @ about_x @ up, dtype=np.float64)
 
 
 def _tilted(
