@@ -20,9 +20,11 @@ import pytest
 from iio_device import ACCEL_SCALE, MOUNT, make_device, still_gravity, write_accel
 
 from wearaid.capture.iio import STANDARD_GRAVITY_MPS2, IioImu, fuse_up
+from wearaid.capture.mount import mount_correction, rotation_between
 from wearaid.capture.registry import open_imu
 from wearaid.config import config_from_mapping
-from wearaid.errors import ConfigError, DeviceError
+from wearaid.errors import ConfigError, DataError, DeviceError
+from wearaid.planes.geometry import up_from_pitch
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -201,3 +203,49 @@ def test_wearaid_imu_prints_the_pitch_and_roll_it_reads(tmp_path: Path) -> None:
     )
     assert missing.returncode == 2
     assert "imu.backend: 'none'" in missing.stderr
+
+
+def test_a_mounting_error_is_found_from_pairs_of_imu_up_and_ground_normal() -> None:
+    rng = np.random.default_rng(3)
+    truth = rotation_between(up_from_pitch(30.0), up_from_pitch(33.0))  # 3 deg of pitch
+    grounds, ups = [], []
+    for _ in range(50):
+        g = up_from_pitch(30.0 + rng.normal(0.0, 3.0))  # the head nods
+        grounds.append(g + rng.normal(0.0, 0.005, 3))  # a plane fit's scatter
+        ups.append(truth @ g + rng.normal(0.0, 0.01, 3))  # the IMU's noise, mounted wrong
+    found = mount_correction(ups, grounds)
+    # within the noise of 50 frames (the IMU's 0.6 deg a frame, a fit's 0.3)
+    assert found.angle_deg == pytest.approx(3.0, abs=0.35)
+    assert angle_deg(found.rotation @ truth @ up_from_pitch(30.0), up_from_pitch(30.0)) < 0.35
+    assert found.rotation_vector_deg[0] == pytest.approx(-3.0, abs=0.35)  # back about x
+    with pytest.raises(DataError, match=r"3 frames with level ground .* at least 10"):
+        mount_correction(ups[:3], grounds[:3])
+
+
+def _calibrate(tmp_path: Path, mount_error: str) -> dict[str, object]:
+    config = tmp_path / f"cal{mount_error}.yaml"
+    config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
+                      f"sim:\n  noise:\n    imu_mount_error_deg: [{mount_error}, 0.0]\n")
+    run = subprocess.run(
+        [sys.executable, "-m", "wearaid", "imu", "--calibrate", "--config", str(config),
+         "--scenario", "flat_sidewalk", "--seconds", "4", "--json"],
+        check=False, capture_output=True, text=True, timeout=120, cwd=REPO,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    report: dict[str, object] = json.loads(run.stdout)
+    return report
+
+
+def test_wearaid_imu_calibrate_finds_a_mounting_error_on_a_simulated_walk(
+    tmp_path: Path,
+) -> None:
+    """The simulated IMU mounted 2 degrees off in pitch (sim.noise.imu_mount_error_deg), 4 s
+    of flat_sidewalk: the correction found is 2 degrees back about the camera's x axis, beside
+    the walk with the IMU mounted right (the ground's own fit reads 0.25 deg of pitch here)."""
+    right, wrong = _calibrate(tmp_path, "0.0"), _calibrate(tmp_path, "2.0")
+    assert wrong["frames_used"] >= 40 and right["frames_used"] >= 40  # type: ignore[operator]
+    x_right, y_wrong = right["rotation_vector_deg"], wrong["rotation_vector_deg"]
+    assert isinstance(x_right, list) and isinstance(y_wrong, list)
+    assert y_wrong[0] - x_right[0] == pytest.approx(-2.0, abs=0.15)
+    assert abs(y_wrong[1]) < 0.3 and abs(y_wrong[2]) < 0.3
+    assert float(right["angle_deg"]) < 0.6  # type: ignore[arg-type]

@@ -88,7 +88,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     imu.add_argument("--config", metavar="PATH", help="config file (default config/default.yaml)")
     imu.add_argument("--seconds", type=float, default=3.0, metavar="S",
-                     help="how long to read (default 3)")
+                     help="how long to read (default 3; --calibrate: seconds of walk, say 30)")
+    imu.add_argument(
+        "--calibrate", action="store_true",
+        help="walk on level ground with the camera running: compare the IMU's up with the "
+        "ground's normal and print the corrected imu.iio.camera_from_imu",
+    )
+    imu.add_argument("--scenario", metavar="NAME",
+                     help="--calibrate on the simulated eyepiece: the walk (default sim.scenario)")
     imu.add_argument("--json", action="store_true", help="print the summary as JSON")
     imu.set_defaults(func=_imu)
 
@@ -400,13 +407,17 @@ def _imu(args: argparse.Namespace) -> int:
 
     config = _load_config(args.config)
     backend = config.imu.backend
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise ConfigError(f"--seconds: expected seconds > 0, got {args.seconds!r}")
+    if args.calibrate:
+        return _imu_calibrate(args, config)
+    if args.scenario is not None:
+        raise ConfigError("--scenario: only with --calibrate")
     if backend in ("none", "sim", "replay"):
         raise ConfigError(
             f"imu.backend: {backend!r}: no device to check (sim and replay follow their "
             "camera's frames, none has no IMU); set imu.backend: iio and imu.iio.device"
         )
-    if not (math.isfinite(args.seconds) and args.seconds > 0):
-        raise ConfigError(f"--seconds: expected seconds > 0, got {args.seconds!r}")
     imu = open_imu(config)
     assert imu is not None
     pitches: list[float] = []
@@ -447,3 +458,96 @@ def _imu(args: argparse.Namespace) -> int:
             print(f"{label:10s}  {r['mean']:8.2f}  {r['min']:8.2f}  {r['max']:8.2f}")
         print(f"samples {len(pitches)}, failed reads {len(failures)}")
     return 0 if pitches else 1
+
+
+def _imu_calibrate(args: argparse.Namespace, config: Any) -> int:
+    """``wearaid imu --calibrate``: the IMU's up against the ground's normal over a walk."""
+    from wearaid.capture.mount import mount_correction
+    from wearaid.capture.registry import open_camera, open_imu
+    from wearaid.errors import DeviceError, EndOfStream
+    from wearaid.pipeline import Pipeline
+
+    if config.imu.backend == "none":
+        raise ConfigError("imu.backend: 'none': no IMU to calibrate")
+    options: dict[str, Any] = {}
+    if config.camera.backend == "sim":
+        options = {"scenario": args.scenario, "duration_s": args.seconds, "realtime": False}
+    elif args.scenario is not None:
+        raise ConfigError(f"--scenario: only for camera.backend 'sim', the config selects "
+                          f"{config.camera.backend!r}")
+    cluster = config.planes.clustering
+    ups: list[NDArray[np.float64]] = []
+    grounds: list[NDArray[np.float64]] = []
+    read = failed = 0
+    with open_camera(config, **options) as camera:
+        if camera.calibration is None:
+            raise ConfigError("camera.calibration: the camera needs its calibration for depth")
+        imu = open_imu(config, camera=camera)
+        assert imu is not None
+        pipeline = Pipeline(camera.calibration, config)
+        t0: float | None = None
+        try:
+            while True:
+                try:
+                    frame = camera.read()
+                except EndOfStream:
+                    break
+                t0 = frame.source_t_s if t0 is None else t0
+                if frame.source_t_s - t0 >= args.seconds:
+                    break
+                read += 1
+                try:
+                    sample = imu.read()
+                except DeviceError as exc:
+                    failed += 1
+                    print(f"imu: read failed: {exc}", file=sys.stderr)
+                    continue
+                if sample is None:
+                    failed += 1
+                    continue
+                model = pipeline.process(frame, sample.up).model
+                if model.ground_id < 0:
+                    continue
+                ground = model.planes[model.ground_id]
+                off = math.degrees(math.acos(max(-1.0, min(1.0, float(ground.normal @ sample.up)))))
+                if ground.n_points >= cluster.up_min_plane_points and \
+                        off <= cluster.up_correction_max_deg:
+                    ups.append(np.asarray(sample.up, dtype=np.float64))
+                    grounds.append(np.asarray(ground.normal, dtype=np.float64))
+                if read % 15 == 0:
+                    print(f"imu calibrate: {read} frames, {len(ups)} with level ground",
+                          file=sys.stderr)
+        finally:
+            imu.close()
+    correction = mount_correction(ups, grounds)
+    mount = np.asarray(config.imu.iio.camera_from_imu, dtype=np.float64)
+    corrected = correction.rotation @ mount
+    mean_up = np.mean(ups, axis=0)
+    pitch_imu, roll_imu = pitch_roll_deg(mean_up / np.linalg.norm(mean_up))
+    mean_ground = np.mean(grounds, axis=0)
+    pitch_g, roll_g = pitch_roll_deg(mean_ground / np.linalg.norm(mean_ground))
+    report = {
+        "backend": config.imu.backend, "frames_read": read, "frames_used": correction.frames,
+        "imu_failures": failed, "angle_deg": correction.angle_deg,
+        "rotation_vector_deg": correction.rotation_vector_deg.tolist(),
+        "pitch_deg": {"imu": pitch_imu, "ground": pitch_g},
+        "roll_deg": {"imu": roll_imu, "ground": roll_g},
+        "residual_deg": {"median": float(np.median(correction.residual_deg)),
+                         "p95": float(np.percentile(correction.residual_deg, 95))},
+        "camera_from_imu": np.round(corrected, 5).tolist(),
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"frames: {read} read, {correction.frames} with level ground near the walker used")
+    print(f"{'':10s}  {'imu':>8s}  {'ground':>8s}")
+    print(f"{'pitch deg':10s}  {pitch_imu:8.2f}  {pitch_g:8.2f}")
+    print(f"{'roll deg':10s}  {roll_imu:8.2f}  {roll_g:8.2f}")
+    print(f"the mounting is {correction.angle_deg:.2f} deg off (rotation vector "
+          f"{np.round(correction.rotation_vector_deg, 2).tolist()} deg about the camera's x, y, "
+          f"z); each frame after correcting: median {report['residual_deg']['median']:.2f}, "
+          f"p95 {report['residual_deg']['p95']:.2f} deg")
+    if config.imu.backend == "iio":
+        rows = ", ".join("[" + ", ".join(f"{v:.5f}" for v in row) + "]" for row in corrected)
+        print(f"corrected: imu.iio.camera_from_imu: [{rows}]")
+    return 0
