@@ -338,15 +338,16 @@ def test_a_camera_turned_beyond_repair_is_vision_offline_announced(tmp_path: Pat
     assert summary["stereo_rows"]["misaligned"] and not summary["stereo_rows"]["corrected"]
 
 
-def test_an_imu_unplugged_mid_walk_is_announced_and_so_is_its_return(tmp_path: Path) -> None:
-    """The iio IMU backend on a device folder the test writes (a kernel IIO driver's files):
-    unplugged while the daemon walks, the walker hears that the tilt sensor is offline (the up
-    then comes from each cloud); plugged back, that it is back."""
+def test_an_imu_missing_at_start_is_announced_and_so_is_its_arrival(tmp_path: Path) -> None:
+    """The iio IMU backend on a device folder the test writes (a kernel IIO driver's files),
+    not there when the daemon starts: vision runs (the up from each cloud) and the walker hears
+    that the tilt sensor is offline; plugged in mid-walk, that it is back."""
     from iio_device import make_device, still_gravity
 
     sysfs = tmp_path / "iio"
     _, accel = still_gravity(30.0)  # the simulated eyepiece's pitch
-    make_device(sysfs, 0, "bmi160", accel)
+    saved = make_device(tmp_path / "drawer", 0, "bmi160", accel)
+    sysfs.mkdir()
     config = tmp_path / "wearaid.yaml"
     config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
                       f"imu:\n  backend: iio\n  iio: {{device: bmi160, sysfs_root: {sysfs}, "
@@ -359,17 +360,11 @@ def test_an_imu_unplugged_mid_walk_is_announced_and_so_is_its_return(tmp_path: P
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 90.0
-        while not any(r["event"] == "ready" for r in _jsonl(log)):
-            assert time.monotonic() < deadline and proc.poll() is None, "no ready"
-            time.sleep(0.1)
-        time.sleep(0.5)
-        saved = tmp_path / "unplugged"
-        (sysfs / "iio:device0").rename(saved)  # the cable pulled
-        deadline = time.monotonic() + 5.0
         while not any(r["event"] == "imu_offline" for r in _jsonl(log)):
             assert time.monotonic() < deadline and proc.poll() is None, "no imu_offline"
             time.sleep(0.1)
-        saved.rename(sysfs / "iio:device0")  # and plugged back
+        time.sleep(0.5)
+        saved.rename(sysfs / "iio:device0")  # plugged in
         _, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -379,6 +374,8 @@ def test_an_imu_unplugged_mid_walk_is_announced_and_so_is_its_return(tmp_path: P
     records = _jsonl(log)
     assert next(r for r in records if r["event"] == "starting")["imu"] == "iio"
     events = [r["event"] for r in records]
+    assert "vision_offline" not in events  # the eyepiece works without its IMU
+    assert events.index("ready") < events.index("imu_restored")
     assert events.index("imu_offline") < events.index("imu_restored")
     failing = next(r for r in records if r["event"] == "imu_offline")
     assert failing["level"] == "error"

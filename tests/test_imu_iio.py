@@ -85,12 +85,12 @@ def test_a_device_is_found_by_name_and_a_wrong_name_lists_those_there_are(
     with open_imu(config(tmp_path)) as imu:
         assert "iio:device1" in imu._where  # which device it opened
     with pytest.raises(ConfigError) as err:
-        open_imu(config(tmp_path, device="mpu6050"))
+        open_imu(config(tmp_path, device="mpu6050"), strict=True)
     text = str(err.value)
     assert "imu.iio.device" in text and "'mpu6050'" in text
     assert "iio:device0 (ak8975)" in text and "iio:device1 (bmi160)" in text
     with pytest.raises(ConfigError, match=r"imu.iio.device: '/nowhere': no such IIO device"):
-        open_imu(config(tmp_path, device="/nowhere"))
+        open_imu(config(tmp_path, device="/nowhere"), strict=True)
 
 
 def test_a_mount_that_is_not_a_rotation_is_refused_naming_the_key(tmp_path: Path) -> None:
@@ -108,10 +108,13 @@ def test_a_wrong_scale_is_refused_when_the_imu_opens(tmp_path: Path) -> None:
     device = make_device(tmp_path, 0, "bmi160", accel)
     (device / "in_accel_scale").write_text(f"{ACCEL_SCALE * 1000}\n")  # milli-g units, say
     with pytest.raises(DeviceError, match=r"not about 1 g .*in_accel_scale"):
-        open_imu(config(tmp_path))
+        open_imu(config(tmp_path), strict=True)
+    # the daemon's open does not fail: its reads do, saying why, which the walker is told
+    with open_imu(config(tmp_path)) as imu, pytest.raises(DeviceError, match=r"not about 1 g"):
+        imu.read()
     (device / "in_accel_scale").write_text("n/a\n")
     with pytest.raises(DeviceError, match=r"in_accel_scale: expected a number, got 'n/a\\n'"):
-        open_imu(config(tmp_path))
+        open_imu(config(tmp_path), strict=True)
 
 
 def test_a_value_that_is_not_a_number_fails_the_reads_until_it_is_one_again(
@@ -140,15 +143,41 @@ def _reads(imu: IioImu) -> bool:
     return True
 
 
-def test_an_unplugged_imu_fails_its_reads(tmp_path: Path) -> None:
-    _, accel = still_gravity(30.0)
+def test_an_unplugged_imu_fails_its_reads_and_is_read_again_when_plugged_back(
+    tmp_path: Path,
+) -> None:
+    up_cam, accel = still_gravity(30.0)
     device = make_device(tmp_path, 0, "bmi160", accel)
     with open_imu(config(tmp_path)) as imu:
         imu.read()
         shutil.rmtree(device)
         time.sleep(0.35)
-        with pytest.raises(DeviceError, match=r"no good sample for 0\.\d+ s: .*cannot read"):
+        with pytest.raises(DeviceError) as err:
             imu.read()
+        # the files gone, then the device looked for by its name
+        assert "cannot read" in str(err.value) or "no IIO device named 'bmi160'" in str(err.value)
+        assert wait_for(lambda: "no IIO device named 'bmi160'" in _failure(imu), 3.0)
+        make_device(tmp_path, 3, "bmi160", accel)  # back, enumerated anew
+        assert wait_for(lambda: _reads(imu), 3.0)
+        assert angle_deg(imu.read().up, up_cam) < 0.05 and imu.connections == 2
+
+
+def test_an_imu_missing_at_start_is_read_once_it_appears(tmp_path: Path) -> None:
+    up_cam, accel = still_gravity(30.0)
+    with open_imu(config(tmp_path)) as imu:
+        with pytest.raises(DeviceError, match=r"imu.iio.device: no IIO device named 'bmi160'"):
+            imu.read()
+        make_device(tmp_path, 0, "bmi160", accel)
+        assert wait_for(lambda: _reads(imu), 3.0)
+        assert angle_deg(imu.read().up, up_cam) < 0.05 and imu.connections == 1
+
+
+def _failure(imu: IioImu) -> str:
+    try:
+        imu.read()
+    except DeviceError as exc:
+        return str(exc)
+    return ""
 
 
 def _walk(gyro: bool, tau_s: float) -> tuple[float, float]:

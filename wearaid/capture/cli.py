@@ -330,7 +330,8 @@ def _record(args: argparse.Namespace) -> int:
     camera = open_camera(config, **options)
     try:
         # The sim and replay IMUs ride on their camera (its latest frame's up vector).
-        imu_options = {"camera": camera} if config.imu.backend in ("sim", "replay") else {}
+        imu_options: dict[str, Any] = (
+            {"camera": camera} if config.imu.backend in ("sim", "replay") else {"strict": True})
         imu = open_imu(config, **imu_options)
         try:
             try:
@@ -418,7 +419,7 @@ def _imu(args: argparse.Namespace) -> int:
             f"imu.backend: {backend!r}: no device to check (sim and replay follow their "
             "camera's frames, none has no IMU); set imu.backend: iio and imu.iio.device"
         )
-    imu = open_imu(config)
+    imu = open_imu(config, strict=True)
     assert imu is not None
     pitches: list[float] = []
     rolls: list[float] = []
@@ -482,7 +483,8 @@ def _imu_calibrate(args: argparse.Namespace, config: Any) -> int:
     with open_camera(config, **options) as camera:
         if camera.calibration is None:
             raise ConfigError("camera.calibration: the camera needs its calibration for depth")
-        imu = open_imu(config, camera=camera)
+        imu = open_imu(config, **({"strict": True} if config.imu.backend == "iio"
+                                  else {"camera": camera}))
         assert imu is not None
         pipeline = Pipeline(camera.calibration, config)
         t0: float | None = None

@@ -42,6 +42,8 @@ AXES = ("x", "y", "z")
 #: How often the reading thread checks that the device's files are still there (a read of an
 #: open file can outlive its device folder; sysfs's fail with ENODEV, a test's do not).
 CHECK_EVERY_S = 0.25
+#: How often a lost (or never found) device is looked for again.
+RECONNECT_EVERY_S = 1.0
 
 
 class VectorChannel:
@@ -227,32 +229,64 @@ def fuse_up(
     return np.array([ux / n, uy / n, uz / n])
 
 
+Channels = tuple[VectorChannel, VectorChannel | None, str]
+
+
 class IioImu(Imu):
     """The gravity-up of an IIO accelerometer (and gyroscope), fused in a thread.
 
+    The device is found and opened by ``connect``, then and whenever it has been lost (no good
+    sample for ``stale_s`` and the last failure the device's, not a value's), every
+    ``RECONNECT_EVERY_S``: an IMU unplugged, or missing when the daemon starts, is read again
+    once it is back (by name it may come back as another iio:deviceN). Meanwhile reads fail.
+
     Parameters
     ----------
-    accel : the accelerometer channel
-    gyro : the gyroscope channel, or None
+    connect : finds the device: (accelerometer, gyroscope or None, where, for messages);
+        raises ConfigError or DeviceError (or DataError: a scale that is not a number)
     config : the ``imu.iio`` settings
-    where : the device, for messages
+    strict : raise at once when the first connection fails (``wearaid imu``), instead of
+        reading on without the device
     clock : monotonic seconds (tests may pass their own)
 
     Raises
     ------
-    DeviceError
-        The first reading failed, or was not near 1 g (the device is not at rest enough to
-        start, or its scale is wrong).
+    ConfigError, DeviceError
+        With ``strict``: the device is not found or cannot be read, or its first reading is
+        not about 1 g (the eyepiece shaken while it starts, or a wrong scale).
     """
 
-    def __init__(self, accel: VectorChannel, gyro: VectorChannel | None, config: IioImuConfig,
-                 where: str, clock: Callable[[], float] = time.monotonic) -> None:
-        self._accel, self._gyro, self._config, self._where = accel, gyro, config, where
-        self._clock = clock
+    def __init__(self, connect: Callable[[], Channels], config: IioImuConfig, *,
+                 strict: bool = False, clock: Callable[[], float] = time.monotonic) -> None:
+        self._connect, self._config, self._clock = connect, config, clock
         self._rotation = np.array(config.camera_from_imu, dtype=np.float64)
+        self._lock = threading.Lock()
+        self._accel: VectorChannel | None = None
+        self._gyro: VectorChannel | None = None
+        self._where = config.device
+        self._up = np.array([0.0, 0.0, 1.0])
+        self._t_ok = -math.inf
+        self._last_error = ""
+        self.errors = 0  # samples that failed to read
+        self.connections = 0  # times the device was found and opened
+        try:
+            self._try_connect()
+        except (ConfigError, DeviceError) as exc:
+            if strict:
+                raise
+            self._last_error = str(exc)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="imu-iio", daemon=True)
+        self._thread.start()
+
+    def _try_connect(self) -> None:
+        try:
+            accel, gyro, where = self._connect()
+        except DataError as exc:  # a scale or offset file holding no number
+            raise DeviceError(f"imu: {exc}") from exc
         try:
             first = accel.read()
-        except DataError as exc:
+        except (DataError, DeviceError) as exc:
             accel.close()
             raise DeviceError(f"imu: {where}: {exc}") from exc
         norm = float(np.linalg.norm(first))
@@ -262,18 +296,24 @@ class IioImu(Imu):
                 f"imu: {where}: the accelerometer reads {norm:.2f} m/s² ({first.round(3).tolist()}"
                 f"), not about 1 g ({STANDARD_GRAVITY_MPS2} m/s²): check in_accel_scale, or "
                 "hold the eyepiece still while it starts")
-        self._up = first / norm
-        self._t_ok = clock()
-        self._last_error = ""
-        self.errors = 0  # samples that failed to read
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="imu-iio", daemon=True)
-        self._thread.start()
+        with self._lock:
+            self._accel, self._gyro, self._where = accel, gyro, where
+            self._up = first / norm
+            self._t_ok = self._clock()
+            self._last_error = ""
+            self.connections += 1
 
-    def _step(self, t_prev: float) -> float:
-        accel = self._accel.read()
-        gyro = self._gyro.read() if self._gyro is not None else None
+    def _disconnect(self) -> None:
+        with self._lock:
+            channels, self._accel, self._gyro = (self._accel, self._gyro), None, None
+        for channel in channels:
+            if channel is not None:
+                channel.close()
+
+    def _step(self, accel_ch: VectorChannel, gyro_ch: VectorChannel | None,
+              t_prev: float) -> float:
+        accel = accel_ch.read()
+        gyro = gyro_ch.read() if gyro_ch is not None else None
         now = self._clock()
         dt = min(max(now - t_prev, 0.0), 0.5)
         tau = self._config.filter_tau_s if gyro is not None else self._config.accel_only_tau_s
@@ -284,20 +324,34 @@ class IioImu(Imu):
 
     def _run(self) -> None:
         period = 1.0 / self._config.rate_hz
-        t_prev = self._t_ok
-        checked = t_prev
+        t_prev = checked = attempted = self._clock()
         while not self._stop.wait(period):
+            accel, gyro = self._accel, self._gyro
+            if accel is None:
+                if self._clock() - attempted >= RECONNECT_EVERY_S:
+                    attempted = self._clock()
+                    try:
+                        self._try_connect()
+                        t_prev = checked = self._t_ok
+                    except (ConfigError, DeviceError) as exc:
+                        with self._lock:
+                            self._last_error = str(exc)
+                continue
             try:
                 if t_prev - checked >= CHECK_EVERY_S:  # is the device still there?
                     checked = t_prev
-                    for channel in (self._accel, self._gyro):
+                    for channel in (accel, gyro):
                         if channel is not None:
                             channel.check()
-                t_prev = self._step(t_prev)
+                t_prev = self._step(accel, gyro, t_prev)
             except (DeviceError, DataError) as exc:
                 with self._lock:
                     self.errors += 1
                     self._last_error = str(exc)
+                if isinstance(exc, DeviceError) and \
+                        self._clock() - self._t_ok > self._config.stale_s:
+                    self._disconnect()  # found again by its name or path, when it is back
+                    attempted = self._clock()
 
     def read(self) -> ImuSample:
         """The newest fused up, in the camera's frame.
@@ -305,47 +359,49 @@ class IioImu(Imu):
         Raises
         ------
         DeviceError
-            No good sample for ``stale_s`` (the last error says why).
+            No good sample for ``stale_s``, or the device not found (the message says why).
         """
         with self._lock:
-            up, t_ok, error = self._up.copy(), self._t_ok, self._last_error
+            up, t_ok, error, where = self._up.copy(), self._t_ok, self._last_error, self._where
+            connected = self._accel is not None
+        if not connected:
+            raise DeviceError(error or f"imu: {where}: not connected")
         age = self._clock() - t_ok
         if age > self._config.stale_s or not self._thread.is_alive():
             why = error or "the reading thread stopped"
-            raise DeviceError(f"imu: {self._where}: no good sample for {age:.2f} s: {why}")
+            raise DeviceError(f"imu: {where}: no good sample for {age:.2f} s: {why}")
         cam = self._rotation @ up
         return ImuSample(t_s=t_ok, up=cam / np.linalg.norm(cam))
 
     def close(self) -> None:
-        """Stop the reading thread; safe to call twice."""
+        """Stop the reading thread and close the device; safe to call twice."""
         self._stop.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
         if not self._thread.is_alive():
-            for channel in (self._accel, self._gyro):
-                if channel is not None:
-                    channel.close()
+            self._disconnect()
 
 
-def open_iio_imu(config: Any, **_options: Any) -> IioImu:
+def open_iio_imu(config: Any, *, strict: bool = False, **_options: Any) -> IioImu:
     """The ``iio`` IMU backend: ``config.imu.iio`` names the device.
+
+    An IMU missing or unreadable at start is not an error (unless ``strict``): its reads fail,
+    which the daemon announces, until it is found.
 
     Raises
     ------
     ConfigError
-        The device is not found (the message lists the IIO devices there are), or has no
-        accelerometer.
+        With ``strict``: the device is not found (the message lists the IIO devices there
+        are), or has no accelerometer.
     DeviceError
-        Its files cannot be read, or its first reading is not about 1 g.
+        With ``strict``: its files cannot be read, or its first reading is not about 1 g.
     """
     cfg: IioImuConfig = config.imu.iio
-    try:
-        return _open(cfg)
-    except DataError as exc:  # a scale or offset file holding no number
-        raise DeviceError(f"imu: {exc}") from exc
+    return IioImu(lambda: find_channels(cfg), cfg, strict=strict)
 
 
-def _open(cfg: IioImuConfig) -> IioImu:
+def find_channels(cfg: IioImuConfig) -> Channels:
+    """The accelerometer and gyroscope channels ``cfg`` names, and where they are."""
     root = Path(cfg.sysfs_root)
     accel_dir = find_device(cfg.device, root, "imu.iio.device")
     accel = vector_channel(accel_dir, "accel")
@@ -359,4 +415,4 @@ def _open(cfg: IioImuConfig) -> IioImu:
         raise ConfigError(f"imu.iio.gyro_device: {cfg.gyro_device!r} ({gyro_dir}) has no "
                           "gyroscope (no in_anglvel_x_raw, in_anglvel_y_raw, in_anglvel_z_raw)")
     where = str(accel_dir) if gyro_dir == accel_dir else f"{accel_dir} + {gyro_dir}"
-    return IioImu(accel, gyro, cfg, where)
+    return accel, gyro, where
