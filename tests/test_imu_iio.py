@@ -7,12 +7,14 @@ them exactly as it reads /sys/bus/iio/devices.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -117,13 +119,21 @@ def test_a_wrong_scale_is_refused_when_the_imu_opens(tmp_path: Path) -> None:
         open_imu(config(tmp_path), strict=True)
 
 
-def test_a_value_that_is_not_a_number_fails_the_reads_until_it_is_one_again(
-    tmp_path: Path,
-) -> None:
+@contextlib.contextmanager
+def reading_imu(tmp_path: Path) -> Iterator[tuple[IioImu, Path, np.ndarray, np.ndarray]]:
+    """An IMU pitched 30 degrees, opened and read once: (imu, device, up, accelerometer)."""
     up_cam, accel = still_gravity(30.0)
     device = make_device(tmp_path, 0, "bmi160", accel)
     with open_imu(config(tmp_path)) as imu:
+        assert isinstance(imu, IioImu)
         imu.read()
+        yield imu, device, up_cam, accel
+
+
+def test_a_value_that_is_not_a_number_fails_the_reads_until_it_is_one_again(
+    tmp_path: Path,
+) -> None:
+    with reading_imu(tmp_path) as (imu, device, up_cam, accel):
         (device / "in_accel_y_raw").write_text("garbage\n")
         time.sleep(0.35)  # beyond stale_s (0.2 s) without a good sample
         with pytest.raises(DeviceError) as err:
@@ -146,10 +156,7 @@ def _reads(imu: IioImu) -> bool:
 def test_an_unplugged_imu_fails_its_reads_and_is_read_again_when_plugged_back(
     tmp_path: Path,
 ) -> None:
-    up_cam, accel = still_gravity(30.0)
-    device = make_device(tmp_path, 0, "bmi160", accel)
-    with open_imu(config(tmp_path)) as imu:
-        imu.read()
+    with reading_imu(tmp_path) as (imu, device, up_cam, accel):
         shutil.rmtree(device)
         time.sleep(0.35)
         with pytest.raises(DeviceError) as err:
