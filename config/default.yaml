@@ -505,6 +505,7 @@ daemon:
   frame_wait_s: 0.05
   camera_open_timeout_s: 10.0
   vision_timeout_s: 1.0
+  imu_restored_after_s: 2.0     # IMU reads back this long before "tilt sensor back"
   camera_retry_initial_s: 0.5
   camera_retry_max_s: 8.0
   audio_retry_initial_s: 0.5

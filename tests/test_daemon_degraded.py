@@ -355,7 +355,7 @@ def test_an_imu_missing_at_start_is_announced_and_so_is_its_arrival(tmp_path: Pa
     out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
     proc = subprocess.Popen(
         [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",
-         "flat_sidewalk", "--duration", "6", "--out", str(out), "--log", str(log)],
+         "flat_sidewalk", "--duration", "8", "--out", str(out), "--log", str(log)],
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip
     try:

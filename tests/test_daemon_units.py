@@ -16,7 +16,7 @@ from wearaid.config import config_from_mapping
 from wearaid.daemon.config import DaemonConfig
 from wearaid.daemon.grabber import CameraEvent, CameraState, FrameGrabber
 from wearaid.daemon.notify import Notifier, monotonic_usec
-from wearaid.daemon.runner import _changed_keys, format_summary
+from wearaid.daemon.runner import ImuHealth, _changed_keys, format_summary
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.errors import ConfigError, DeviceError, EndOfStream
 from wearaid.schema import to_plain
@@ -305,3 +305,14 @@ def test_a_bad_frame_is_logged_and_skipped_and_the_next_one_processed() -> None:
     records = [json.loads(line) for line in stream.getvalue().splitlines()]
     bad = [r for r in records if r["event"] == "bad_frame"]
     assert len(bad) == 1 and bad[0]["index"] == 1 and "(240, 320)" in bad[0]["error"]
+
+
+def test_a_flapping_imu_is_announced_offline_once_and_back_once_it_holds() -> None:
+    health = ImuHealth(restored_after_s=2.0)
+    # (seconds, reads failing) as the daemon's loop sees them
+    timeline = [(0.0, False), (1.0, True), (1.1, True), (1.5, False), (2.0, True),
+                (2.4, False), (3.0, False), (4.3, False), (4.4, False), (9.0, False)]
+    said = [(t, c) for t, failing in timeline if (c := health.update(failing, t)) is not None]
+    # offline at the first failure; the flaps at 1.5 and 2.0 s say nothing; back 2 s after
+    # the reads last came back (2.4 s)
+    assert said == [(1.0, "imu_offline"), (4.4, "imu_restored")]

@@ -34,6 +34,14 @@ class DaemonConfig:
         min=0.1,
         max=30.0,
     )
+    imu_restored_after_s: float = param(
+        2.0,
+        help="IMU reads must have come back for this long before the walker is told so "
+        "(a flapping IMU is announced offline once, not at every flap)",
+        unit="s",
+        min=0.0,
+        max=60.0,
+    )
     camera_retry_initial_s: float = param(
         0.5, help="first wait before reopening a lost camera (then doubling)", unit="s",
         min=0.01, max=10.0,

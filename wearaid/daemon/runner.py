@@ -134,6 +134,34 @@ def _percentile(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
+@dataclass
+class ImuHealth:
+    """When to tell the walker about the IMU: offline at its first failing read, back only
+    once its reads have been good for ``restored_after_s`` (a flapping IMU is announced
+    offline once, not at every flap)."""
+
+    restored_after_s: float
+    told_failing: bool = False
+    good_since: float | None = None
+
+    def update(self, failing: bool, now: float) -> str | None:
+        """The status cue due now ("imu_offline", "imu_restored"), or None."""
+        if failing:
+            self.good_since = None
+            if self.told_failing:
+                return None
+            self.told_failing = True
+            return "imu_offline"
+        if not self.told_failing:
+            return None
+        if self.good_since is None:
+            self.good_since = now
+        if now - self.good_since < self.restored_after_s:
+            return None
+        self.told_failing, self.good_since = False, None
+        return "imu_restored"
+
+
 def _changed_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
     """Dotted key paths whose values differ between two plain mappings."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -258,7 +286,7 @@ class Daemon:
         self._belt: HapticBelt | None = None
         self._belt_state = BeltPolicyState()
         self._belt_link_state: LinkState | None = None
-        self._imu_told_failing = False  # the walker was told the IMU is offline
+        self._imu_health = ImuHealth(self.config.daemon.imu_restored_after_s)
         self._belt_queue: queue.SimpleQueue[LinkState | HapticBelt | DeviceError] = (
             queue.SimpleQueue()
         )
@@ -847,17 +875,16 @@ class Daemon:
 
     def _check_imu(self, now: float) -> None:
         """Tell the walker when the IMU's reads start failing (the up then comes from each
-        cloud, less sure on a flight's approach) and when they come back."""
+        cloud, less sure on a flight's approach), and when they have been back a while."""
+        self._imu_health.restored_after_s = self.config.daemon.imu_restored_after_s
         failing = self._grabber is not None and self._grabber.imu_failing
-        if failing == self._imu_told_failing:
-            return
-        self._imu_told_failing = failing
-        if failing:
+        change = self._imu_health.update(failing, now)
+        if change == "imu_offline":
             self.log.error("imu_offline", note="up estimated from each cloud; walker told")
-            self._announce("imu_offline", now)
-        else:
+        elif change == "imu_restored":
             self.log.info("imu_restored")
-            self._announce("imu_restored", now)
+        if change is not None:
+            self._announce(change, now)
 
     def _supervise_emulator(self, now: float) -> None:
         """Simulated belt only: plug a dead emulator back in, as a walker would the cable."""
