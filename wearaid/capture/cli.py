@@ -466,6 +466,7 @@ def _imu_calibrate(args: argparse.Namespace, config: Any) -> int:
     from wearaid.capture.mount import mount_correction
     from wearaid.capture.registry import open_camera, open_imu
     from wearaid.errors import DeviceError, EndOfStream
+    from wearaid.evaluate.planes import angle_deg
     from wearaid.pipeline import Pipeline
 
     if config.imu.backend == "none":
@@ -511,9 +512,8 @@ def _imu_calibrate(args: argparse.Namespace, config: Any) -> int:
                 if model.ground_id < 0:
                     continue
                 ground = model.planes[model.ground_id]
-                off = math.degrees(math.acos(max(-1.0, min(1.0, float(ground.normal @ sample.up)))))
                 if ground.n_points >= cluster.up_min_plane_points and \
-                        off <= cluster.up_correction_max_deg:
+                        angle_deg(ground.normal, sample.up) <= cluster.up_correction_max_deg:
                     ups.append(np.asarray(sample.up, dtype=np.float64))
                     grounds.append(np.asarray(ground.normal, dtype=np.float64))
                 if read % 15 == 0:

@@ -14,6 +14,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -42,18 +43,23 @@ class MountCorrection:
     residual_deg: NDArray[np.float64]
 
 
-def rotation_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The smallest rotation taking unit vector ``a`` onto unit vector ``b``."""
+def rotation_vector_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> (
+    NDArray[np.float64]
+):
+    """The smallest rotation taking unit vector ``a`` onto unit vector ``b``, as axis times
+    angle (radians)."""
     axis = np.cross(a, b)
-    s, c = float(np.linalg.norm(axis)), float(a @ b)
+    s = float(np.linalg.norm(axis))
     if s < 1e-12:
-        return np.eye(3)
-    k = axis / s
-    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    angle = math.atan2(s, c)
-    out: NDArray[np.float64] = (np.eye(3) + math.sin(angle) * cross
-                                + (1.0 - math.cos(angle)) * cross @ cross)
+        return np.zeros(3)
+    out: NDArray[np.float64] = axis / s * math.atan2(s, float(a @ b))
     return out
+
+
+def rotation_between(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The smallest rotation (3, 3) taking unit vector ``a`` onto unit vector ``b``."""
+    matrix, _ = cv2.Rodrigues(rotation_vector_between(a, b))
+    return np.asarray(matrix, dtype=np.float64)
 
 
 def mount_correction(imu_ups: Sequence[NDArray[np.float64]],
@@ -77,14 +83,11 @@ def mount_correction(imu_ups: Sequence[NDArray[np.float64]],
     ground /= np.linalg.norm(ground, axis=1, keepdims=True)
     mean_imu = imu.mean(axis=0)
     mean_ground = ground.mean(axis=0)
-    rotation = rotation_between(mean_imu / np.linalg.norm(mean_imu),
-                                mean_ground / np.linalg.norm(mean_ground))
-    corrected = imu @ rotation.T
-    cos = np.clip(np.einsum("ij,ij->i", corrected, ground), -1.0, 1.0)
-    angle = math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
-    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
-                     rotation[1, 0] - rotation[0, 1]])
-    norm = float(np.linalg.norm(axis))
-    vector = axis / norm * angle if norm > 1e-12 else np.zeros(3)
-    return MountCorrection(rotation=rotation, rotation_vector_deg=vector, angle_deg=angle,
-                           frames=len(imu), residual_deg=np.degrees(np.arccos(cos)))
+    vector = np.degrees(rotation_vector_between(mean_imu / np.linalg.norm(mean_imu),
+                                                mean_ground / np.linalg.norm(mean_ground)))
+    matrix, _ = cv2.Rodrigues(np.radians(vector))
+    rotation = np.asarray(matrix, dtype=np.float64)
+    cos = np.clip(np.einsum("ij,ij->i", imu @ rotation.T, ground), -1.0, 1.0)
+    return MountCorrection(rotation=rotation, rotation_vector_deg=vector,
+                           angle_deg=float(np.linalg.norm(vector)), frames=len(imu),
+                           residual_deg=np.degrees(np.arccos(cos)))

@@ -26,6 +26,7 @@ import numpy as np
 from wearaid.config import Config
 from wearaid.errors import DataError, EndOfStream
 from wearaid.evaluate.frames import LabelledFrame
+from wearaid.evaluate.planes import angle_deg
 from wearaid.hazards.rules import GroundState, Observation, detect_hazards
 from wearaid.hazards.tracking import FAMILY
 from wearaid.hazards.types import Hazard, HazardType
@@ -192,8 +193,7 @@ def evaluate_walk(
             result = pipeline.process(frame, sample.up if sample is not None else None)
             ms.append(result.timings_ms["total"])
             if frame.truth is not None:
-                cos = float(np.clip(result.model.up @ frame.truth.up, -1.0, 1.0))
-                up_errors.append(math.degrees(math.acos(cos)))
+                up_errors.append(angle_deg(result.model.up, frame.truth.up))
             offset_px = result.offset.estimate
             expected = expected_hazards_at(scenario, frame.source_t_s, config.sim)
             for i, e in enumerate(expected):

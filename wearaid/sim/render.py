@@ -712,13 +712,9 @@ def _mount_error(up: NDArray[np.float64], pitch_roll_deg: tuple[float, float]) -
     NDArray[np.float64]
 ):
     """``up`` turned about the camera's x axis by the pitch, then its z axis by the roll."""
-    pitch, roll = (math.radians(a) for a in pitch_roll_deg)
-    if pitch == 0.0 and roll == 0.0:
+    if not any(pitch_roll_deg):
         return up
-    cp, sp, cr, sr = math.cos(pitch), math.sin(pitch), math.cos(roll), math.sin(roll)
-    about_x = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
-    about_z = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
-    return np.asarray(about_z @ about_x @ up, dtype=np.float64)
+    return np.asarray(camera_turn(*pitch_roll_deg) @ up, dtype=np.float64)
 
 
 def _tilted(
