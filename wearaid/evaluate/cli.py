@@ -80,6 +80,11 @@ def _eval_planes(args: argparse.Namespace) -> int:
         parts = [f"{m}={_fmt(entry[m]['misclassification'])}" for m in methods]
         print(f"eval planes: {entry['name']}: {' '.join(parts)}", file=sys.stderr)
 
+    # The kernels load from numba's cache on their first call (about 0.25 s, measured): that
+    # is not the stage's time, and would be the first frame's (a single real frame's all).
+    from wearaid.planes.warmup import warm_up_kernels
+
+    print(f"eval planes: kernels loaded in {warm_up_kernels():.1f} s", file=sys.stderr)
     report = evaluate_frames(_planes_frames(args, config), config, methods,
                              Path(args.overlay) if args.overlay else None, progress)
     if args.json:
@@ -259,6 +264,14 @@ def _import_kinect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import_kitti(args: argparse.Namespace) -> int:
+    from wearaid.evaluate.frames import import_kitti_stereo
+
+    for path in import_kitti_stereo(Path(args.source), Path(args.out)):
+        print(path)
+    return 0
+
+
 def register(sub: Subparsers) -> None:
     """Add ``wearaid eval`` and ``wearaid frames``."""
     ev = sub.add_parser("eval", help="evaluate depth, planes and hazards against ground truth")
@@ -322,3 +335,11 @@ def register(sub: Subparsers) -> None:
     kin.add_argument("source", help="the kinect2_stairs folder")
     kin.add_argument("--out", required=True, help="folder for the .npz files")
     kin.set_defaults(func=_import_kinect)
+    kit = frames_sub.add_parser(
+        "import-kitti", help="turn a KITTI stereo folder (../shared/data/kitti2012_000070) into "
+        "labelled frames holding the pair, labelled from its LiDAR (score them with "
+        "--config config/kitti.yaml)"
+    )
+    kit.add_argument("source", help="the folder with image_0, image_1, disp_occ, disp_noc, calib")
+    kit.add_argument("--out", required=True, help="folder for the .npz files")
+    kit.set_defaults(func=_import_kitti)

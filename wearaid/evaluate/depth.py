@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from wearaid.config import Config
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.stereo import DepthStage
-from wearaid.errors import DataError
+from wearaid.evaluate.frames import read_image
 
 BANDS_M = {"0-1": (0.0, 1.0), "1-2": (1.0, 2.0), "2-3": (2.0, 3.0), "3-5": (3.0, 5.0)}
 
@@ -69,13 +69,6 @@ def _pool(entries: list[dict[str, Any]]) -> dict[str, Any]:
         "bad_pixel_rate": float(np.mean(err > 1.0)) if len(err) else float("nan"),
         "median_abs_error_m": bands,
     }
-
-
-def _read(path: Path, flags: int) -> NDArray[Any]:
-    image = cv2.imread(str(path), flags)
-    if image is None:
-        raise DataError(f"{path}: cannot read the image")
-    return np.asarray(image)
 
 
 def _nan_median(values: list[float]) -> float:
@@ -132,9 +125,9 @@ def kitti_pair(folder: Path = SHARED_DATA) -> tuple[NDArray[np.uint8], NDArray[n
     kitti = folder / "kitti2012_000070"
     if not (kitti / "image_0").is_dir():
         return None
-    left = _read(next((kitti / "image_0").glob("*.png")), cv2.IMREAD_GRAYSCALE)
-    right = _read(next((kitti / "image_1").glob("*.png")), cv2.IMREAD_GRAYSCALE)
-    raw = _read(next((kitti / "disp_noc").glob("*.png")), cv2.IMREAD_UNCHANGED)
+    left = read_image(next((kitti / "image_0").glob("*.png")), cv2.IMREAD_GRAYSCALE)
+    right = read_image(next((kitti / "image_1").glob("*.png")), cv2.IMREAD_GRAYSCALE)
+    raw = read_image(next((kitti / "disp_noc").glob("*.png")), cv2.IMREAD_UNCHANGED)
     disp = raw.astype(np.float64) / 256.0
     disp[raw == 0] = np.nan
     return left, right, disp
@@ -149,8 +142,8 @@ def real_pairs(config: Config, folder: Path = SHARED_DATA) -> list[dict[str, Any
                               0.25, config))
     moto = folder / "middlebury2014_motorcycle"
     if (moto / "motorcycle_left.png").is_file():
-        left = _read(moto / "motorcycle_left.png", cv2.IMREAD_GRAYSCALE)
-        right = _read(moto / "motorcycle_right.png", cv2.IMREAD_GRAYSCALE)
+        left = read_image(moto / "motorcycle_left.png", cv2.IMREAD_GRAYSCALE)
+        right = read_image(moto / "motorcycle_right.png", cv2.IMREAD_GRAYSCALE)
         with np.load(moto / "motorcycle_disp.npz") as data:
             disp = np.asarray(data["arr_0"], dtype=np.float64)
         disp[~np.isfinite(disp)] = np.nan

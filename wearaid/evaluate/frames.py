@@ -61,6 +61,14 @@ def points_from_depth(depth: NDArray[np.floating], K: NDArray[np.float64]) -> ND
     return np.stack([u[None, :] * z, v[:, None] * z, z], axis=-1)
 
 
+def read_image(path: Path, flags: int) -> NDArray[Any]:
+    """An image file read by OpenCV with ``flags``; a DataError names the file it cannot read."""
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise DataError(f"{path}: cannot read the image")
+    return np.asarray(image)
+
+
 def load_labelled_frame(path: Path) -> LabelledFrame:
     """Read and validate a labelled frame file; a DataError names the key and what is wrong."""
     try:
@@ -213,5 +221,159 @@ def import_kinect_stairs(folder: Path, out_dir: Path) -> list[Path]:
         path = out_dir / f"kinect2_stairs_{stem}.npz"
         np.savez_compressed(path, points=points, depth=depth, K=K, labels=labels, up=up,
                             name=np.array(f"kinect2_stairs_{stem}"))
+        written.append(path)
+    return written
+
+
+# ----------------------------------------------------------------------------- KITTI stereo
+
+
+def label_by_neighbours(
+    points: NDArray[np.float32], up: NDArray[np.float64], *, neighbours: int = 24,
+    horizontal_deg: float = 20.0, vertical_deg: float = 70.0, roughness_m: float = 0.01,
+    roughness_per_m: float = 0.002, reach_m: float = 0.1, reach_per_m: float = 0.05,
+    min_flatness: float = 3.0,
+) -> NDArray[np.uint8]:
+    """Horizontal/vertical labels of a sparse organized cloud (a LiDAR's scan lines) from the
+    PCA normal of each point's ``neighbours`` nearest points in 3D.
+
+    :func:`label_by_local_normals` needs complete image windows, which a LiDAR's lines never
+    give. Here a point is labelled only where its neighbours all lie within ``reach_m`` plus
+    ``reach_per_m`` of its depth (no plane bridging a gap), their RMS distance to the fitted
+    plane is under ``roughness_m`` plus ``roughness_per_m`` of its depth (no edge, no car's
+    curve), and the spread within the plane's second direction is ``min_flatness`` times the
+    roughness (a surface, not one scan line); then as there: within ``horizontal_deg`` of
+    level, beyond ``vertical_deg`` upright, the rest unlabelled and not scored.
+    """
+    from scipy.spatial import cKDTree
+
+    valid = np.asarray(np.isfinite(points).all(axis=2), dtype=bool)
+    labels = np.zeros(valid.shape, dtype=np.uint8)
+    index = np.flatnonzero(valid.reshape(-1))
+    if len(index) <= neighbours:
+        return labels
+    cloud = points.reshape(-1, 3)[index].astype(np.float64)
+    found_d, found_i = cKDTree(cloud).query(cloud, k=neighbours)
+    dist, near = np.asarray(found_d), np.asarray(found_i)
+    group = cloud[near]  # (N, k, 3)
+    centred = group - group.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred) / neighbours
+    vals, vecs = np.linalg.eigh(cov)
+    depth = cloud[:, 2]
+    rough = np.sqrt(np.maximum(vals[:, 0], 0.0))
+    ok = ((dist[:, -1] <= reach_m + reach_per_m * depth)
+          & (rough <= roughness_m + roughness_per_m * depth)
+          & (vals[:, 1] > min_flatness**2 * np.maximum(vals[:, 0], 1e-12)))
+    angle = np.degrees(np.arccos(np.clip(np.abs(vecs[:, :, 0] @ up), 0.0, 1.0)))
+    flat = labels.reshape(-1)
+    flat[index[ok & (angle <= horizontal_deg)]] = LABEL_HORIZONTAL
+    flat[index[ok & (angle >= vertical_deg)]] = LABEL_VERTICAL
+    return labels
+
+
+def ground_up(
+    points: NDArray[np.float32], *, first_row: int, inlier_m: float = 0.05,
+    iterations: int = 500, max_tilt_deg: float = 15.0, seed: int = 0,
+) -> tuple[NDArray[np.float64], float]:
+    """The up vector and the camera's height from the ground in a cloud's rows from
+    ``first_row`` down (a car's camera sees mostly road there): RANSAC on ``inlier_m``, then
+    least squares on the inliers and again on those within half of it, turned to face the
+    camera's -y. A DataError if the plane
+    found is more than ``max_tilt_deg`` from the camera's -y (that is no road ahead)."""
+    below = np.asarray(np.isfinite(points).all(axis=2), dtype=bool)
+    below[:first_row] = False
+    cloud = points[below].astype(np.float64)
+    if len(cloud) < 100:
+        raise DataError(f"ground: {len(cloud)} points below row {first_row}, need 100")
+    rng = np.random.default_rng(seed)
+    best = np.zeros(len(cloud), dtype=bool)
+    for _ in range(iterations):
+        a, b, c = cloud[rng.choice(len(cloud), 3, replace=False)]
+        normal = np.cross(b - a, c - a)
+        norm = float(np.linalg.norm(normal))
+        if norm < 1e-9:
+            continue
+        inliers = np.abs((cloud - a) @ (normal / norm)) < inlier_m
+        if inliers.sum() > best.sum():
+            best = inliers
+    # Least squares on the inliers, then again on those within half the band of that fit
+    # (the foot of a wall or a car is within the band of the road, not of its fit).
+    def fit(mask: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        centre = cloud[mask].mean(axis=0)
+        return centre, np.linalg.svd(cloud[mask] - centre, full_matrices=False)[2][2]
+
+    centroid, up = fit(best)
+    centroid, up = fit(np.abs((cloud - centroid) @ up) < inlier_m / 2)
+    if up[1] > 0:
+        up = -up
+    tilt = float(np.degrees(np.arccos(np.clip(-up[1], -1.0, 1.0))))
+    if tilt > max_tilt_deg:
+        raise DataError(f"ground: the plane fitted below row {first_row} is {tilt:.1f} deg "
+                        f"from the camera's level (more than {max_tilt_deg:g}): no road there")
+    return up, float(abs(centroid @ up))
+
+
+def read_kitti_calib(path: Path) -> tuple[NDArray[np.float64], float]:
+    """K of the left gray camera and the baseline from a KITTI ``calib/NNNNNN.txt`` (P0, P1)."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read the calibration: {exc}") from exc
+    rows: dict[str, NDArray[np.float64]] = {}
+    for line in text.splitlines():
+        key, _, values = line.partition(":")
+        if key.strip() in ("P0", "P1"):
+            try:
+                rows[key.strip()] = np.array(values.split(), dtype=np.float64).reshape(3, 4)
+            except ValueError as exc:
+                raise DataError(f"{path}: {key.strip()}: expected 12 numbers, got "
+                                f"{values.strip()!r}") from exc
+    for key in ("P0", "P1"):
+        if key not in rows:
+            raise DataError(f"{path}: {key}: missing (expected the gray pair's projections)")
+    p0, p1 = rows["P0"], rows["P1"]
+    if p0[0, 0] <= 0 or p1[0, 3] >= 0:
+        raise DataError(f"{path}: P0/P1: expected a positive focal length and the right "
+                        f"camera to the left's right, got f {p0[0, 0]!r}, P1[0,3] {p1[0, 3]!r}")
+    return p0[:, :3].copy(), float(-p1[0, 3] / p1[0, 0])
+
+
+def import_kitti_stereo(folder: Path, out_dir: Path) -> list[Path]:
+    """Turn KITTI stereo frames (``../shared/data/kitti2012_000070``'s layout: ``image_0``,
+    ``image_1``, ``disp_occ``, ``disp_noc``, ``calib``) into labelled frames holding the pair.
+
+    The truth is the LiDAR's: its disparities (``disp_occ``, denser) give points whose
+    :func:`label_by_neighbours` are the labels, kept where ``disp_noc`` says both cameras see
+    the point; the up vector is the road's (:func:`ground_up`, the bottom third of the rows).
+    The pair goes in, not the points, so ``wearaid eval planes`` runs our own depth stage.
+    """
+    lefts = sorted((folder / "image_0").glob("*_10.png"))
+    if not lefts:
+        raise DataError(f"{folder}: no image_0/*_10.png (expected a KITTI stereo folder)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for left_path in lefts:
+        stem = left_path.name.removesuffix("_10.png")
+        K, baseline = read_kitti_calib(folder / "calib" / f"{stem}.txt")
+        left = read_image(left_path, cv2.IMREAD_GRAYSCALE)
+        right = read_image(folder / "image_1" / left_path.name, cv2.IMREAD_GRAYSCALE)
+        occ = read_image(folder / "disp_occ" / left_path.name, cv2.IMREAD_UNCHANGED)
+        noc = read_image(folder / "disp_noc" / left_path.name, cv2.IMREAD_UNCHANGED)
+        for name, image in (("image_1", right), ("disp_occ", occ), ("disp_noc", noc)):
+            if image.shape[:2] != left.shape:
+                raise DataError(f"{folder / name / left_path.name}: size {image.shape[:2]} "
+                                f"differs from the left image's {left.shape}")
+        if occ.dtype != np.uint16 or noc.dtype != np.uint16:
+            raise DataError(f"{folder}: disp_occ/disp_noc {left_path.name}: expected 16-bit "
+                            "PNGs (disparity x 256)")
+        disparity = occ.astype(np.float64) / 256.0
+        depth = np.where(occ > 0, K[0, 0] * baseline / np.maximum(disparity, 1e-6), np.nan)
+        points = points_from_depth(depth, K)
+        up, _height = ground_up(points, first_row=2 * left.shape[0] // 3)
+        labels = label_by_neighbours(points, up)
+        labels[noc == 0] = 0
+        path = out_dir / f"kitti_{stem}.npz"
+        np.savez_compressed(path, left=left, right=right, K=K, baseline_m=np.float64(baseline),
+                            labels=labels, up=up, name=np.array(f"kitti_{stem}"))
         written.append(path)
     return written
