@@ -111,6 +111,7 @@ hazards:
     reference_width_px: 320
     corridor_half_width_m: 0.6
     max_range_m: 6.0
+    min_sight_fraction: 0.25   # a frame with depth on less of its lower half is not looked at
     step_min_m: 0.04
     small_step_m: 0.08
     min_riser_points: 30
@@ -354,6 +355,23 @@ cues:
       repeat_interval_s: 0.0
       elevation_pitch_factor: 1.0
       phrase: vision offline
+    vision_blocked:
+      earcon:
+        waveform: sine
+        base_frequency_hz: 300.0
+        pattern_ms: [120.0]
+        attack_ms: 5.0
+        release_ms: 15.0
+        gain_db: -15.0
+      urgency:
+        distances_m: [1.0]
+        rate_hz: [1.0]
+        pitch_factor: [1.0]
+        level_db: [0.0]
+      burst_s: 0.2
+      repeat_interval_s: 0.0
+      elevation_pitch_factor: 1.0
+      phrase: vision blocked
     vision_restored:
       earcon:
         waveform: sine
@@ -506,6 +524,9 @@ daemon:
   camera_open_timeout_s: 10.0
   vision_timeout_s: 1.0
   imu_restored_after_s: 2.0     # IMU reads back this long before "tilt sensor back"
+  sight_lost_after_s: 1.0       # frames seeing too little (hazards.rules.min_sight_fraction) this long: "vision blocked"
+  sight_restored_fraction: 0.4  # the lower half's pixels with depth again
+  sight_restored_after_s: 1.0   #   for this long before "vision back"
   camera_retry_initial_s: 0.5
   camera_retry_max_s: 8.0
   audio_retry_initial_s: 0.5

@@ -261,23 +261,29 @@ def test_a_belt_missing_at_start_is_announced_then_opened_when_plugged_in(tmp_pa
     assert status[:1] == ["belt_offline"] and "belt_restored" in status
 
 
-def _walk_turned(tmp_path: Path, roll_deg: float, yaw_deg: float = 0.0,
-                 more: str = "") -> tuple[list[dict[str, Any]], Path]:
-    """`wearaid run` on a 3 s simulated walk with the right camera rolled ``roll_deg`` and
-    yawed ``yaw_deg`` from its calibration (``more``: YAML appended to the config): the log's
-    records and the output folder."""
+def _walk(tmp_path: Path, config_yaml: str, duration_s: float = 3.0) -> tuple[
+    list[dict[str, Any]], Path
+]:
+    """`wearaid run` on a simulated walk of step_up, config/sim.yaml extended by
+    ``config_yaml``: the log's records and the output folder."""
     config = tmp_path / "wearaid.yaml"
-    config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
-                      f"sim:\n  noise:\n    right_misalignment_deg: [0.0, {yaw_deg}, "
-                      f"{roll_deg}]\n{more}", encoding="utf-8")
+    config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n{config_yaml}", encoding="utf-8")
     out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
     done = subprocess.run(
         [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",
-         "step_up", "--duration", "3", "--out", str(out), "--log", str(log)],
+         "step_up", "--duration", f"{duration_s:g}", "--out", str(out), "--log", str(log)],
         stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
     return _jsonl(log), out
+
+
+def _walk_turned(tmp_path: Path, roll_deg: float, yaw_deg: float = 0.0,
+                 more: str = "") -> tuple[list[dict[str, Any]], Path]:
+    """A 3 s walk (:func:`_walk`) with the right camera rolled ``roll_deg`` and yawed
+    ``yaw_deg`` from its calibration (``more``: YAML appended to the config)."""
+    return _walk(tmp_path, f"sim:\n  noise:\n    right_misalignment_deg: [0.0, {yaw_deg}, "
+                 f"{roll_deg}]\n{more}")
 
 
 def test_a_camera_turned_within_reach_is_corrected_and_said_in_the_log(tmp_path: Path) -> None:
@@ -385,3 +391,36 @@ def test_an_imu_missing_at_start_is_announced_and_so_is_its_arrival(tmp_path: Pa
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert summary["degraded_at_end"] == []
     assert summary["frames_processed"] >= 10
+
+
+def test_a_covered_eyepiece_is_vision_blocked_announced_then_vision_back(tmp_path: Path) -> None:
+    """A hand over both lenses from 1.0 to 2.5 s of the walk: the frames see almost nothing
+    (the sensor's noise), which silence would pass off as a clear way. The walker hears
+    "vision blocked" and feels the vision-offline pattern, no phantom hazard is cued from the
+    noise, and "vision back" follows once the eyepiece has seen again for a second."""
+    records, out = _walk(tmp_path, "sim:\n  noise:\n    covered_s: [1.0, 2.5]\n",
+                         duration_s=5.0)
+    blocked = [r for r in records if r["event"] == "vision_blocked"]
+    assert len(blocked) == 1 and blocked[0]["fraction"] < 0.15
+    offline = next(r for r in records if r["event"] == "vision_offline")
+    assert "eyepiece blocked" in offline["reason"]
+    assert "hazards.rules.min_sight_fraction 0.25" in offline["reason"]
+    unblocked = next(r for r in records if r["event"] == "vision_unblocked")
+    assert unblocked["fraction"] > 0.6
+    restored = next(r for r in records if r["event"] == "vision_restored")
+    # blocked a second after the hand came (about walk time 2.0 s), back a second after it
+    # went (3.5 s): the two 1.5 s apart on the daemon's clock, within a few frames
+    assert restored["t_s"] - blocked[0]["t_s"] == pytest.approx(1.5, abs=0.35)
+    heard = [r for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
+    keys = [r["key"] for r in heard]
+    assert keys[:3] == ["system_ready", "vision_blocked", "vision_restored"]
+    # nothing from the noise: the only hazard heard is the step, after vision is back
+    assert all(k.startswith("step_up") for k in keys[3:]) and len(keys) > 3
+    belt = _jsonl(out / "belt.jsonl")
+    pattern = [e for e in belt if all(m == 128 for m in e["motors"])]
+    assert pattern and all(blocked[0]["t_s"] - 0.05 <= e["t"] <= restored["t_s"] + 0.05
+                           for e in pattern)  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["degraded_at_end"] == []
+    assert "obstacle" not in summary["hazards_met"]
+    assert summary["announcements"]["vision_blocked"] == 1

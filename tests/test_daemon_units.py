@@ -16,7 +16,7 @@ from wearaid.config import config_from_mapping
 from wearaid.daemon.config import DaemonConfig
 from wearaid.daemon.grabber import CameraEvent, CameraState, FrameGrabber
 from wearaid.daemon.notify import Notifier, monotonic_usec
-from wearaid.daemon.runner import ImuHealth, _changed_keys, format_summary
+from wearaid.daemon.runner import ImuHealth, SightMonitor, _changed_keys, format_summary
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.errors import ConfigError, DeviceError, EndOfStream
 from wearaid.schema import to_plain
@@ -316,3 +316,18 @@ def test_a_flapping_imu_is_announced_offline_once_and_back_once_it_holds() -> No
     # offline at the first failure; the flaps at 1.5 and 2.0 s say nothing; back 2 s after
     # the reads last came back (2.4 s)
     assert said == [(1.0, "imu_offline"), (4.4, "imu_restored")]
+
+
+def test_the_eyepiece_is_blocked_after_a_second_of_too_little_sight_and_back_after_one_of_enough(
+) -> None:
+    sight = SightMonitor(min_fraction=0.25, lost_after_s=1.0, restored_fraction=0.4,
+                         restored_after_s=1.0)
+    # (seconds, the frame's sight) as the daemon sees them: one dark frame at 0.5 s, then a
+    # hand from 1.0 s (a frame at 1.6 s sees a little more, still under 0.25), gone at 2.5 s
+    timeline = [(0.0, 0.75), (0.5, 0.05), (0.6, 0.74), (1.0, 0.06), (1.6, 0.12), (1.9, 0.05),
+                (2.0, 0.04), (2.5, 0.30), (2.6, 0.75), (3.0, 0.75), (3.5, 0.76), (3.6, 0.75)]
+    said = [(t, c) for t, s in timeline if (c := sight.update(s, t)) is not None]
+    # 0.30 at 2.5 s is above the minimum but under the restored fraction: it neither ends
+    # the blocked state nor starts the second of seeing again
+    assert said == [(2.0, "blocked"), (3.6, "clear")]
+    assert not sight.blocked

@@ -769,3 +769,50 @@ def test_eval_seeds_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None
 
     assert main(["eval", "hazards", "curb_down", "--seeds", "0"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def _covered_walk(min_sight: float) -> list[tuple[float, float, int]]:
+    """step_up walked 0.5-2.9 s with a hand over the lens from 1.0 to 2.5 s, through the
+    whole pipeline: (walk time, the frame's sight, its observations) per frame."""
+    import dataclasses
+
+    from wearaid.capture.base import StereoFrame
+    from wearaid.pipeline import Pipeline
+    from wearaid.sim.render import renderer_for, rig_calibration
+    from wearaid.sim.scenario import load_scenario
+
+    noise = dataclasses.replace(CONFIG.sim.noise, covered_s=(1.0, 2.5))
+    rules = dataclasses.replace(CONFIG.hazards.rules, min_sight_fraction=min_sight)
+    config = dataclasses.replace(
+        CONFIG, sim=dataclasses.replace(CONFIG.sim, noise=noise),
+        hazards=dataclasses.replace(CONFIG.hazards, rules=rules),
+    )
+    renderer = renderer_for(load_scenario("step_up"), config.sim)
+    pipeline = Pipeline(rig_calibration(config.sim), config)
+    out = []
+    for i, t in enumerate(k / 10 for k in range(5, 30)):
+        f = renderer.render(float(t), 0)
+        frame = StereoFrame(left=f.left, right=f.right, t_s=float(t), source_t_s=float(t),
+                            index=i, up=f.up_imu)
+        result = pipeline.process(frame)
+        out.append((round(float(t), 1), result.sight, len(result.observations)))
+    return out
+
+
+def test_a_covered_eyepiece_is_not_looked_at_for_hazards() -> None:
+    """A hand over the lens leaves the matcher the sensor's noise, which still matches on a
+    few percent of the pixels at random depths: with the rule off those made phantom
+    obstacles in most covered frames. Under hazards.rules.min_sight_fraction a frame gives
+    no observation at all; the walk's own frames see far more than that."""
+    assert CONFIG.hazards.rules.min_sight_fraction == 0.25
+    walk = _covered_walk(CONFIG.hazards.rules.min_sight_fraction)
+    covered = [(t, s, n) for t, s, n in walk if 1.0 <= t < 2.5]
+    clear = [(t, s, n) for t, s, n in walk if not 1.0 <= t < 2.5]
+    assert len(covered) == 15 and len(clear) == 10
+    assert max(s for _, s, _ in covered) < 0.15
+    assert min(s for _, s, _ in clear) > 0.6
+    assert all(n == 0 for _, _, n in covered)
+    assert any(n > 0 for _, _, n in clear)  # the step itself, after the hand is gone
+    unguarded = _covered_walk(0.0)
+    phantoms = [n for t, _, n in unguarded if 1.0 <= t < 2.5]
+    assert sum(1 for n in phantoms if n > 0) >= 8, phantoms

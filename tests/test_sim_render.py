@@ -372,3 +372,30 @@ def test_jpeg_compression_blocks_both_images_and_moves_no_truth() -> None:
         assert 0.5 < float(diff.mean()) < 5.0
         assert seam_ratio(rendered) < 1.03
         assert seam_ratio(compressed) > 1.5
+
+
+def test_a_covered_eyepiece_sees_an_even_grey_of_noise_and_nothing_else() -> None:
+    """``sim.noise.covered_s``: inside the interval both images lose the scene (no texture
+    left but the sensor's noise and the vignette), outside it they are as before; the truth
+    (what is in front of the lens) is untouched."""
+    plain = SimConfig()
+    covered = dataclasses.replace(plain, noise=dataclasses.replace(plain.noise,
+                                                                   covered_s=(1.0, 2.0)))
+    scene = load_scenario("step_up")
+    seen, hidden = render_frame(scene, 1.5, plain, seed=0), render_frame(scene, 1.5, covered, 0)
+    after = render_frame(scene, 2.0, covered, seed=0)  # the end is not covered
+    np.testing.assert_array_equal(after.left, render_frame(scene, 2.0, plain, seed=0).left)
+    np.testing.assert_array_equal(hidden.depth, seen.depth)
+    noise = 2.0 * plain.noise.sensor_sigma / math.sqrt(math.pi)  # E|a - b|, a, b noise
+    for image in (hidden.left, hidden.right):
+        # pixel to pixel only the sensor's noise varies (measured 3.38-3.40 against 3.385),
+        # and across the image only the vignette (std 6.2-6.5; the scene's is 16.9)
+        fine = np.abs(np.diff(image.astype(np.float32), axis=1))
+        assert float(fine.mean()) == pytest.approx(noise, rel=0.03)
+        assert float(image.std()) < 8.0
+    assert float(seen.left.std()) > 12.0
+
+
+def test_covered_s_must_be_an_interval() -> None:
+    with pytest.raises(ValueError, match=r"covered_s: expected \[start, end\] with start <= end"):
+        SimNoiseConfig(covered_s=(2.0, 1.0))

@@ -56,6 +56,8 @@ class FrameResult:
     hazards : the confirmed, tracked hazards to report now
     up_source : where the up vector came from ("imu" or "estimated")
     offset : the stream's disparity offset after this frame (read where the IMU gave the up)
+    sight : :func:`sight_fraction` of its cloud; under ``hazards.rules.min_sight_fraction``
+        the frame was not looked at for hazards (``observations`` empty)
     timings_ms : per stage (see STAGES) and "total"
     """
 
@@ -69,6 +71,14 @@ class FrameResult:
     up_source: str
     timings_ms: dict[str, float]
     offset: OffsetState = field(default_factory=OffsetState)
+    sight: float = 1.0
+
+
+def sight_fraction(points: NDArray[np.float32]) -> float:
+    """The share of a cloud's lower half (where an eyepiece watching the ground sees it
+    within range) whose pixels have a point."""
+    lower = points[points.shape[0] // 2 :, :, 2]
+    return float(np.isfinite(lower).mean()) if lower.size else 0.0
 
 
 def initial_state(config: Config) -> StreamState:
@@ -106,8 +116,12 @@ def process_frame(
                           expected_camera_height_m=expected_h)
     offset = _read_offset(state.offset, model, gravity, depth, config)
     t1 = time.perf_counter()
-    observations, ground = detect_hazards(model, depth.points, state.ground, config.hazards,
-                                          depth.K)
+    sight = sight_fraction(depth.points)
+    if sight >= config.hazards.rules.min_sight_fraction:
+        observations, ground = detect_hazards(model, depth.points, state.ground,
+                                              config.hazards, depth.K)
+    else:  # covered or blinded: noise matches, not the way ahead (its tracks coast)
+        observations, ground = [], state.ground
     tracker, hazards = update_tracks(state.tracker, observations, frame.source_t_s,
                                      config.hazards.tracking)
     t2 = time.perf_counter()
@@ -116,7 +130,7 @@ def process_frame(
     result = FrameResult(
         index=frame.index, t_s=frame.t_s, source_t_s=frame.source_t_s, depth=depth, model=model,
         observations=observations, hazards=hazards, up_source=model.up_source,
-        timings_ms=timings, offset=offset,
+        timings_ms=timings, offset=offset, sight=sight,
     )
     return result, StreamState(ground, tracker, depth.alignment or state.alignment,
                                frame.index if measure else state.aligned_at, offset)

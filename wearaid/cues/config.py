@@ -20,6 +20,7 @@ from wearaid.schema import param
 STATUS_CUES: tuple[str, ...] = (
     "system_ready",
     "vision_offline",
+    "vision_blocked",
     "vision_restored",
     "belt_offline",
     "belt_restored",
@@ -350,6 +351,7 @@ def default_profiles() -> dict[str, CueProfile]:
         "wall": hazard(_earcon("noise", 2500.0, (120.0,), -15.0), "wall", interval_s=3.0),
         "system_ready": announce(660.0, "ready"),
         "vision_offline": announce(300.0, "vision offline"),
+        "vision_blocked": announce(300.0, "vision blocked"),
         "vision_restored": announce(660.0, "vision back"),
         "belt_offline": announce(300.0, "belt offline"),
         "belt_restored": announce(660.0, "belt back"),

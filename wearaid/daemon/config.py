@@ -42,6 +42,20 @@ class DaemonConfig:
         min=0.0,
         max=60.0,
     )
+    sight_lost_after_s: float = param(
+        1.0, help="the eyepiece is blocked (a hand or a hat's brim over it, darkness, glare, "
+        "a fogged lens) once its frames have seen too little (hazards.rules.min_sight_fraction) "
+        "for this long: the walker is told \"vision blocked\", since silence would say the way "
+        "is clear", unit="s", min=0.0, max=30.0,
+    )  # fmt: skip
+    sight_restored_fraction: float = param(
+        0.4, help="the eyepiece sees again once at least this share of its lower half's pixels "
+        "have a depth (and at least hazards.rules.min_sight_fraction)", min=0.0, max=1.0,
+    )  # fmt: skip
+    sight_restored_after_s: float = param(
+        1.0, help="seeing again for this long before \"vision back\"", unit="s", min=0.0,
+        max=30.0,
+    )  # fmt: skip
     camera_retry_initial_s: float = param(
         0.5, help="first wait before reopening a lost camera (then doubling)", unit="s",
         min=0.01, max=10.0,

@@ -162,6 +162,35 @@ class ImuHealth:
         return "imu_restored"
 
 
+@dataclass
+class SightMonitor:
+    """Whether the eyepiece sees: blocked once its frames' sight (``FrameResult.sight``) has
+    stayed under ``min_fraction`` for ``lost_after_s``, seeing again once it has stayed at
+    ``restored_fraction`` or more for ``restored_after_s`` (one dark frame, or one bright
+    one while covered, changes nothing)."""
+
+    min_fraction: float
+    lost_after_s: float
+    restored_fraction: float
+    restored_after_s: float
+    blocked: bool = False
+    since: float | None = None  # when the run of frames that may change the state began
+
+    def update(self, fraction: float, now: float) -> str | None:
+        """``"blocked"`` or ``"clear"`` when the state changes with this frame, else None."""
+        leaving = (fraction >= self.restored_fraction if self.blocked
+                   else fraction < self.min_fraction)  # fmt: skip
+        if not leaving:
+            self.since = None
+            return None
+        if self.since is None:
+            self.since = now
+        if now - self.since < (self.restored_after_s if self.blocked else self.lost_after_s):
+            return None
+        self.blocked, self.since = not self.blocked, None
+        return "blocked" if self.blocked else "clear"
+
+
 def _changed_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
     """Dotted key paths whose values differ between two plain mappings."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -287,6 +316,7 @@ class Daemon:
         self._belt_state = BeltPolicyState()
         self._belt_link_state: LinkState | None = None
         self._imu_health = ImuHealth(self.config.daemon.imu_restored_after_s)
+        self._sight = self._new_sight_monitor()
         self._belt_queue: queue.SimpleQueue[LinkState | HapticBelt | DeviceError] = (
             queue.SimpleQueue()
         )
@@ -593,9 +623,11 @@ class Daemon:
         self._last_frame_s = done_s
         self._check_alignment(result, done_s)
         self._check_offset(result)
+        self._check_sight(result, frame.t_s, done_s)
         if (
             self._vision is not _Health.OK
             and not self._misaligned
+            and not self._sight.blocked
             and self._grabber is not None
             and (self._grabber.state is CameraState.STREAMING)
         ):
@@ -610,7 +642,7 @@ class Daemon:
                            frame_to_result_ms=round((done_s - frame.t_s) * 1e3, 1),
                            timings_ms={k: round(v, 1) for k, v in result.timings_ms.items()},
                            hazards=len(result.hazards), up=result.up_source)  # fmt: skip
-        if self._misaligned:
+        if self._misaligned or self._sight.blocked:
             return  # the walker was told vision is off: nothing from this depth is cued
         hazards = result.hazards
         if hazards:
@@ -657,6 +689,28 @@ class Daemon:
                                      "again every depth.align_every_frames frames")
         else:
             self.log.info("camera_realigned")
+
+    def _new_sight_monitor(self) -> SightMonitor:
+        cfg = self.config.daemon
+        low = self.config.hazards.rules.min_sight_fraction
+        return SightMonitor(low, cfg.sight_lost_after_s, max(cfg.sight_restored_fraction, low),
+                            cfg.sight_restored_after_s)
+
+    def _check_sight(self, result: FrameResult, t_s: float, now: float) -> None:
+        """Vision goes offline ("vision blocked") while the eyepiece sees too little depth
+        where the ground should be (a hand over it, darkness, glare): no hazard found there
+        would otherwise sound like a clear way. It comes back when the depth does."""
+        fraction = result.sight
+        change = self._sight.update(fraction, t_s)
+        if change == "blocked":
+            reason = (f"eyepiece blocked: {fraction:.0%} of the lower half's pixels have a "
+                      f"depth, under hazards.rules.min_sight_fraction {self._sight.min_fraction:g}"
+                      f" for {self._sight.lost_after_s:g} s (covered, dark, glare or fogged?)")
+            self.log.error("vision_blocked", fraction=round(fraction, 3))
+            self._set_vision_offline(now, reason, cue="vision_blocked",
+                                     note="walker told; every frame is looked at")
+        elif change == "clear":
+            self.log.info("vision_unblocked", fraction=round(fraction, 3))
 
     def _check_offset(self, result: FrameResult) -> None:
         """Log when the disparity offset read off the ground goes beyond
@@ -757,6 +811,7 @@ class Daemon:
         if ev.state is CameraState.STREAMING:
             self.log.info("camera_streaming", backend=self.config.camera.backend)
             self._stream_started_s = now
+            self._sight = self._new_sight_monitor()  # a new stream: looked at afresh
             self._set_vision_online(now)
         elif ev.state is CameraState.LOST:
             self.log.error("camera_lost", error=ev.error, attempt=ev.attempt)
@@ -766,7 +821,8 @@ class Daemon:
             self._camera_ended = True
 
     def _set_vision_offline(self, now: float, reason: str,
-                            note: str = "walker told; retrying the camera") -> None:
+                            note: str = "walker told; retrying the camera",
+                            cue: str = "vision_offline") -> None:
         self._vision = _Health.OFFLINE
         if self._vision_announced:
             return
@@ -777,7 +833,7 @@ class Daemon:
             with contextlib.suppress(DeviceError):
                 for ev in self._player.silence(now):
                     self._event("cue", **_cue_record(ev))
-        self._announce("vision_offline", now)
+        self._announce(cue, now)
         self._belt_state = BeltPolicyState()
         self._drive_belt([], now, frame=None)
         self.notifier.status(f"degraded: vision offline ({reason})")
@@ -967,6 +1023,14 @@ class Daemon:
         if self._player is not None and bank is not self._player.bank:
             self._player.reload(new.cues, bank=bank)
         self.config = new
+        # The monitors keep what they know (blocked or not, since when), with the new bounds.
+        d = new.daemon
+        self._imu_health.restored_after_s = d.imu_restored_after_s
+        self._sight.min_fraction = new.hazards.rules.min_sight_fraction
+        self._sight.lost_after_s = d.sight_lost_after_s
+        self._sight.restored_fraction = max(d.sight_restored_fraction,
+                                            new.hazards.rules.min_sight_fraction)
+        self._sight.restored_after_s = d.sight_restored_after_s
         self.stats.reloads_applied += 1
         self.log.info("reload_applied", changed=changed, cue_buffers=bank.report.buffers)
         if needs_restart:
@@ -1010,6 +1074,8 @@ class Daemon:
             problems.append("vision offline")
         if self._misaligned:
             problems.append("camera misaligned (recalibrate)")
+        if self._sight.blocked:
+            problems.append("eyepiece blocked")
         if self._audio is not _Health.OK:
             problems.append("audio offline")
         if self._belt is None or self._belt_link_state is LinkState.LOST:

@@ -87,6 +87,15 @@ class SimNoiseConfig:
         min=0,
         max=100,
     )
+    covered_s: tuple[float, float] = param(
+        (0.0, 0.0),
+        help="[start, end] of the walk (s) during which a hand covers both lenses: the scene "
+        "goes dark and even, and the auto-exposure turns it into a grey of sensor noise (the "
+        "daemon must say vision is blocked); [0, 0]: never",
+        unit="s",
+        min=0.0,
+        max=3600.0,
+    )
     exposure_ms: float = param(
         0.0,
         help="motion blur: each pixel integrates the scene over this much of the walker's "
@@ -96,6 +105,12 @@ class SimNoiseConfig:
         min=0.0,
         max=100.0,
     )
+
+    def __post_init__(self) -> None:
+        start, end = self.covered_s
+        if end < start:
+            raise ValueError(f"covered_s: expected [start, end] with start <= end, got "
+                             f"{list(self.covered_s)!r}")
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,9 @@ _MIN_COS_INCIDENCE = 0.05
 _HIGHLIGHT_PERCENTILE = 99.0
 #: Offset along a shadow ray that keeps a surface from shadowing itself.
 _SHADOW_EPS_M = 1e-3
+#: The scene's grey through a hand over the lens (``sim.noise.covered_s``; the
+#: auto-exposure raises it).
+_COVERED_GREY = 2.0
 
 
 @dataclass(frozen=True)
@@ -555,6 +558,11 @@ class Renderer:
         hits_r, dirs_r = self.cast(origin_right, rot)
         img_l = self.shade(hits_l, dirs, origin, rot, seed)
         img_r = self.shade(hits_r, dirs_r, origin_right, rot, seed)
+        if noise.covered_s[0] <= t_s < noise.covered_s[1]:
+            # A hand over both lenses: little light, no texture; what follows (exposure,
+            # vignetting, the cameras' gains, sensor noise) still happens.
+            img_l = np.full(self.size, _COVERED_GREY, dtype=np.float32)
+            img_r = img_l.copy()
         baseline = sim.rig.baseline_m
         t_right = t_s + 1e-3 * noise.right_delay_ms
         if noise.right_delay_ms > 0:
