@@ -527,6 +527,7 @@ daemon:
   sight_lost_after_s: 1.0       # frames seeing too little (hazards.rules.min_sight_fraction) this long: "vision blocked"
   sight_restored_fraction: 0.4  # the lower half's pixels with depth again
   sight_restored_after_s: 1.0   #   for this long before "vision back"
+  frozen_after_s: 1.0           # the very same image this long: the camera is frozen, "vision offline"
   camera_retry_initial_s: 0.5
   camera_retry_max_s: 8.0
   audio_retry_initial_s: 0.5

@@ -424,3 +424,27 @@ def test_a_covered_eyepiece_is_vision_blocked_announced_then_vision_back(tmp_pat
     assert summary["degraded_at_end"] == []
     assert "obstacle" not in summary["hazards_met"]
     assert summary["announcements"]["vision_blocked"] == 1
+
+
+def test_a_frozen_camera_is_vision_offline_announced_then_vision_back(tmp_path: Path) -> None:
+    """The camera hands over the same image from 1.0 to 2.5 s of the walk (a stale buffer,
+    fresh timestamps): a repeated image is not processed, a second of them is "vision
+    offline", and the first new image is "vision back"."""
+    records, out = _walk(tmp_path, "sim:\n  noise:\n    frozen_s: [1.0, 2.5]\n",
+                         duration_s=4.0)
+    frozen = [r for r in records if r["event"] == "camera_frozen"]
+    assert len(frozen) == 1
+    offline = next(r for r in records if r["event"] == "vision_offline")
+    assert offline["reason"].startswith("camera frozen") and "frozen_after_s" in offline["reason"]
+    unfrozen = next(r for r in records if r["event"] == "camera_unfrozen")
+    restored = next(r for r in records if r["event"] == "vision_restored")
+    assert frozen[0]["t_s"] < unfrozen["t_s"] <= restored["t_s"]
+    # frozen for 1.5 s of walk: announced after 1 s of it, back within a few frames of its end
+    assert unfrozen["t_s"] - frozen[0]["t_s"] == pytest.approx(0.5, abs=0.3)
+    heard = [r["key"] for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
+    assert heard[:3] == ["system_ready", "vision_offline", "vision_restored"]
+    assert all(k.startswith("step_up") for k in heard[3:])
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["frames_repeated"] >= 10  # at 15 fps, less what the loop dropped as stale
+    assert summary["degraded_at_end"] == []
+    assert summary["announcements"]["vision_offline"] == 1

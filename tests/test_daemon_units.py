@@ -331,3 +331,24 @@ def test_the_eyepiece_is_blocked_after_a_second_of_too_little_sight_and_back_aft
     # the blocked state nor starts the second of seeing again
     assert said == [(2.0, "blocked"), (3.6, "clear")]
     assert not sight.blocked
+
+
+def test_a_camera_repeating_its_image_for_a_second_is_frozen_and_moving_at_the_next_new_one(
+) -> None:
+    from wearaid.daemon.runner import FrozenMonitor
+
+    rng = np.random.default_rng(0)
+    pairs = [(rng.integers(0, 255, (4, 6), dtype=np.uint8),
+              rng.integers(0, 255, (4, 6), dtype=np.uint8)) for _ in range(3)]
+    a, b, c = pairs
+    frozen = FrozenMonitor(after_s=1.0)
+    # (seconds, pair): a, then b handed over again from 0.1 to 1.3 s, then c; a copy of b
+    # repeats it (the same bytes, not the same array)
+    timeline = [(0.0, a), (0.1, b), (0.2, (b[0].copy(), b[1].copy())), (0.6, b), (1.0, b),
+                (1.1, b), (1.2, b), (1.3, c), (1.4, (c[0], b[1]))]
+    seen = [(t, *frozen.update(left, right, t)) for t, (left, right) in timeline]
+    assert [t for t, repeat, _ in seen if repeat] == [0.2, 0.6, 1.0, 1.1, 1.2]
+    # the same image since 0.1 s: frozen at 1.1 s, moving with the first new pair at 1.3 s;
+    # a pair is new when either eye is
+    assert [(t, change) for t, _, change in seen if change] == [(1.1, "frozen"), (1.3, "moving")]
+    assert not frozen.frozen

@@ -164,3 +164,29 @@ def test_camera_rides_above_the_walkable_surface() -> None:
     rotation = pose[:3, :3]
     assert rotation.T @ rotation == pytest.approx(np.eye(3), abs=1e-9)
     assert np.linalg.det(rotation) == pytest.approx(-1.0)  # OpenCV camera in a y-up world
+
+
+def test_a_frozen_camera_hands_over_its_first_image_of_the_interval_again() -> None:
+    """``sim.noise.frozen_s``: from the first frame at or after its start until its end the
+    pair is that frame's, bit for bit, in new arrays with fresh timestamps; then the walk
+    goes on as rendered."""
+    import dataclasses
+
+    sim = SimConfig()
+    sim = dataclasses.replace(sim, noise=dataclasses.replace(sim.noise, frozen_s=(0.2, 0.5)))
+    camera = SimStereoCamera(load_scenario("step_up"), sim, realtime=False, duration_s=0.8)
+    frames = [camera.read() for _ in range(camera.frame_count)]
+    walk = [round(f.source_t_s, 3) for f in frames]
+    inside = [f for f in frames if 0.2 <= f.source_t_s < 0.5]
+    assert [round(f.source_t_s, 3) for f in inside] == [0.2, 0.267, 0.333, 0.4, 0.467]
+    first = inside[0]
+    for f in inside[1:]:
+        assert np.array_equal(f.left, first.left) and np.array_equal(f.right, first.right)
+        assert f.left is not first.left and f.t_s > first.t_s
+    before, after = frames[walk.index(0.133)], frames[walk.index(0.533)]
+    assert not np.array_equal(before.left, first.left)
+    assert not np.array_equal(after.left, first.left)
+    # every other frame differs from the one before it (the sensor's noise alone would)
+    for a, b in itertools.pairwise(frames):
+        if not (0.2 < b.source_t_s < 0.5):
+            assert not np.array_equal(a.left, b.left)

@@ -56,6 +56,12 @@ class DaemonConfig:
         1.0, help="seeing again for this long before \"vision back\"", unit="s", min=0.0,
         max=30.0,
     )  # fmt: skip
+    frozen_after_s: float = param(
+        1.0, help="the camera has handed over the very same image (both eyes, bit for bit) "
+        "for this long: it is frozen (a driver returning a stale buffer; a live sensor's noise "
+        "never repeats a frame) and vision is announced offline. A repeated image is never "
+        "processed: it holds nothing new", unit="s", min=0.0, max=30.0,
+    )  # fmt: skip
     camera_retry_initial_s: float = param(
         0.5, help="first wait before reopening a lost camera (then doubling)", unit="s",
         min=0.01, max=10.0,

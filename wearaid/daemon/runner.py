@@ -31,6 +31,7 @@ from types import FrameType
 from typing import IO, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from firmware_bridge.link import LinkState
 from wearaid.audio.base import AudioSink
@@ -90,6 +91,7 @@ class RunStats:
     frames_processed: int = 0
     warm_up_frames: int = 0
     frames_discarded: int = 0  # captured before a loss was announced
+    frames_repeated: int = 0  # the very same image as the last (not processed)
     bad_frames: int = 0
     hazard_reports: int = 0
     tracks: dict[str, set[int]] = field(default_factory=dict)
@@ -189,6 +191,39 @@ class SightMonitor:
             return None
         self.blocked, self.since = not self.blocked, None
         return "blocked" if self.blocked else "clear"
+
+
+@dataclass
+class FrozenMonitor:
+    """Whether the camera is frozen: it has handed over the very same pair, bit for bit, for
+    ``after_s`` (a live sensor's noise never repeats a frame; a driver returning a stale
+    buffer does)."""
+
+    after_s: float
+    frozen: bool = False
+    _last: tuple[NDArray[np.uint8], NDArray[np.uint8], float] | None = None
+    _since: float | None = None  # when the image now repeated was first seen
+
+    def update(self, left: NDArray[np.uint8], right: NDArray[np.uint8], t_s: float) -> tuple[
+        bool, str | None
+    ]:
+        """Whether this pair repeats the last one, and ``"frozen"`` or ``"moving"`` when the
+        state changes with it (else None)."""
+        last = self._last
+        repeat = (last is not None and np.array_equal(left, last[0])
+                  and np.array_equal(right, last[1]))  # fmt: skip
+        if not repeat:
+            self._last, self._since = (left, right, t_s), None
+            if self.frozen:
+                self.frozen = False
+                return False, "moving"
+            return False, None
+        if self._since is None:
+            self._since = last[2] if last is not None else t_s
+        if not self.frozen and t_s - self._since >= self.after_s:
+            self.frozen = True
+            return True, "frozen"
+        return True, None
 
 
 def _changed_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
@@ -317,6 +352,7 @@ class Daemon:
         self._belt_link_state: LinkState | None = None
         self._imu_health = ImuHealth(self.config.daemon.imu_restored_after_s)
         self._sight = self._new_sight_monitor()
+        self._frozen = FrozenMonitor(self.config.daemon.frozen_after_s)
         self._belt_queue: queue.SimpleQueue[LinkState | HapticBelt | DeviceError] = (
             queue.SimpleQueue()
         )
@@ -614,6 +650,8 @@ class Daemon:
             return
         try:
             check_frame(frame, self._pipeline.depth_stage.calibration)
+            if self._check_frozen(frame):
+                return  # the very same image again: nothing new in it
             result = self._pipeline.process(frame)
         except DataError as exc:
             self.stats.bad_frames += 1
@@ -628,6 +666,7 @@ class Daemon:
             self._vision is not _Health.OK
             and not self._misaligned
             and not self._sight.blocked
+            and not self._frozen.frozen
             and self._grabber is not None
             and (self._grabber.state is CameraState.STREAMING)
         ):
@@ -689,6 +728,25 @@ class Daemon:
                                      "again every depth.align_every_frames frames")
         else:
             self.log.info("camera_realigned")
+
+    def _check_frozen(self, frame: StereoFrame) -> bool:
+        """Whether ``frame`` repeats the last pair bit for bit (then it is not processed);
+        vision goes offline once the camera has done so for ``daemon.frozen_after_s``, and
+        comes back with the first new image."""
+        repeat, change = self._frozen.update(frame.left, frame.right, frame.t_s)
+        if repeat:
+            self.stats.frames_repeated += 1
+        if change == "frozen":
+            after = self._frozen.after_s
+            self.log.error("camera_frozen", index=frame.index,
+                           frames_repeated=self.stats.frames_repeated)
+            self._set_vision_offline(
+                time.monotonic(), f"camera frozen: the very same image for {after:g} s "
+                f"(daemon.frozen_after_s), a stale buffer", note="walker told; every frame is "
+                "compared with the last")
+        elif change == "moving":
+            self.log.info("camera_unfrozen", index=frame.index)
+        return repeat
 
     def _new_sight_monitor(self) -> SightMonitor:
         cfg = self.config.daemon
@@ -812,6 +870,7 @@ class Daemon:
             self.log.info("camera_streaming", backend=self.config.camera.backend)
             self._stream_started_s = now
             self._sight = self._new_sight_monitor()  # a new stream: looked at afresh
+            self._frozen = FrozenMonitor(self.config.daemon.frozen_after_s)
             self._set_vision_online(now)
         elif ev.state is CameraState.LOST:
             self.log.error("camera_lost", error=ev.error, attempt=ev.attempt)
@@ -1031,6 +1090,7 @@ class Daemon:
         self._sight.restored_fraction = max(d.sight_restored_fraction,
                                             new.hazards.rules.min_sight_fraction)
         self._sight.restored_after_s = d.sight_restored_after_s
+        self._frozen.after_s = d.frozen_after_s
         self.stats.reloads_applied += 1
         self.log.info("reload_applied", changed=changed, cue_buffers=bank.report.buffers)
         if needs_restart:
@@ -1076,6 +1136,8 @@ class Daemon:
             problems.append("camera misaligned (recalibrate)")
         if self._sight.blocked:
             problems.append("eyepiece blocked")
+        if self._frozen.frozen:
+            problems.append("camera frozen")
         if self._audio is not _Health.OK:
             problems.append("audio offline")
         if self._belt is None or self._belt_link_state is LinkState.LOST:
@@ -1185,6 +1247,7 @@ class Daemon:
             "frames_processed": s.frames_processed,
             "frames_warm_up": s.warm_up_frames,
             "frames_discarded": s.frames_discarded,
+            "frames_repeated": s.frames_repeated,
             "frames_dropped": g.frames_dropped if g else 0,
             "frames_skipped_by_source": g.frames_skipped if g else 0,
             "bad_frames": s.bad_frames + (g.bad_frames if g else 0),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any
 
 from wearaid.capture.base import FrameTruth, Imu, ImuSample, StereoCamera, StereoFrame
@@ -50,6 +51,7 @@ class SimStereoCamera(StereoCamera):
         self._start: float | None = None
         self._closed = False
         self.latest: RenderedFrame | None = None
+        self._frozen: RenderedFrame | None = None  # the image sim.noise.frozen_s repeats
 
     @property
     def calibration(self) -> StereoCalibration:
@@ -90,7 +92,14 @@ class SimStereoCamera(StereoCamera):
             )
         index = self._index
         walk_t = index / fps
-        rendered = render_frame(self.scenario, walk_t, self.sim, self.sim.seed)
+        start, end = self.sim.noise.frozen_s
+        if start <= walk_t < end and self._frozen is not None:
+            # a stale buffer handed over again: the same bytes in a new array
+            rendered = replace(self._frozen, left=self._frozen.left.copy(),
+                               right=self._frozen.right.copy())
+        else:
+            rendered = render_frame(self.scenario, walk_t, self.sim, self.sim.seed)
+            self._frozen = rendered if start <= walk_t < end else None
         self._index += 1
         self.latest = rendered
         return StereoFrame(

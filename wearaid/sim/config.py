@@ -96,6 +96,15 @@ class SimNoiseConfig:
         min=0.0,
         max=3600.0,
     )
+    frozen_s: tuple[float, float] = param(
+        (0.0, 0.0),
+        help="[start, end] of the walk (s) during which the camera hands over its first image "
+        "of that interval again and again (a driver returning a stale buffer), with fresh "
+        "timestamps (the daemon must say vision is offline); [0, 0]: never",
+        unit="s",
+        min=0.0,
+        max=3600.0,
+    )
     exposure_ms: float = param(
         0.0,
         help="motion blur: each pixel integrates the scene over this much of the walker's "
@@ -107,10 +116,11 @@ class SimNoiseConfig:
     )
 
     def __post_init__(self) -> None:
-        start, end = self.covered_s
-        if end < start:
-            raise ValueError(f"covered_s: expected [start, end] with start <= end, got "
-                             f"{list(self.covered_s)!r}")
+        for key in ("covered_s", "frozen_s"):
+            start, end = getattr(self, key)
+            if end < start:
+                raise ValueError(f"{key}: expected [start, end] with start <= end, got "
+                                 f"{[start, end]!r}")
 
 
 @dataclass(frozen=True)
