@@ -357,7 +357,7 @@ def test_an_imu_missing_at_start_is_announced_and_so_is_its_arrival(tmp_path: Pa
     config = tmp_path / "wearaid.yaml"
     config.write_text(f"extends: {REPO / 'config' / 'sim.yaml'}\n"
                       f"imu:\n  backend: iio\n  iio: {{device: bmi160, sysfs_root: {sysfs}, "
-                      "stale_s: 0.2}\n", encoding="utf-8")
+                      "stale_s: 0.2, stuck_s: 0}\n", encoding="utf-8")  # its files hold still
     out, log = tmp_path / "out", tmp_path / "daemon.jsonl"
     proc = subprocess.Popen(
         [sys.executable, "-m", "wearaid", "run", "--config", str(config), "--scenario",

@@ -37,8 +37,9 @@ def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def config(root: Path, **iio: object) -> object:
+    # The test's files hold still values, which a live sensor's noise never does: not stuck.
     settings = {"device": "bmi160", "sysfs_root": str(root), "camera_from_imu": MOUNT,
-                "stale_s": 0.2, **iio}
+                "stale_s": 0.2, "stuck_s": 0.0, **iio}
     return config_from_mapping({"imu": {"backend": "iio", "iio": settings}})
 
 
@@ -143,6 +144,32 @@ def test_a_value_that_is_not_a_number_fails_the_reads_until_it_is_one_again(
         write_accel(device, accel)
         assert wait_for(lambda: _reads(imu))
         assert angle_deg(imu.read().up, up_cam) < 0.05
+
+
+def test_an_imu_whose_values_stop_moving_is_stuck_until_they_move_again(tmp_path: Path) -> None:
+    """A live sensor's noise moves its last bits at every sample; a sensor gone to sleep (or a
+    driver handing back its last reading) repeats them. Every value the same for stuck_s
+    (0.3 s here) and the reads fail, naming it; moving again, they are good again."""
+    up_cam, accel = still_gravity(30.0)
+    device = make_device(tmp_path, 0, "bmi160", accel)
+    rng = np.random.default_rng(0)
+
+    def breathe(seconds: float) -> None:
+        """The accelerometer's noise: two counts, a new sample every 10 ms."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            write_accel(device, accel + rng.normal(0.0, 2 * ACCEL_SCALE, 3))
+            time.sleep(0.01)
+
+    with open_imu(config(tmp_path, stuck_s=0.3)) as imu:
+        breathe(0.6)  # twice stuck_s: a breathing sensor is never stuck
+        assert angle_deg(imu.read().up, up_cam) < 0.1
+        time.sleep(0.3 + 0.2 + 0.15)  # the files hold still: stuck_s, then stale_s
+        with pytest.raises(DeviceError, match=r"every value the same for \d\.\d s .* stuck"):
+            imu.read()
+        breathe(0.1)
+        assert _reads(imu)
+        assert angle_deg(imu.read().up, up_cam) < 0.1
 
 
 def _reads(imu: IioImu) -> bool:

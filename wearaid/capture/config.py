@@ -261,6 +261,12 @@ class IioImuConfig:
         0.5, help="a read fails (the walker is told the IMU is offline) when no sample has "
         "been read for this long", unit="s", min=0.05, max=10.0,
     )
+    stuck_s: float = param(
+        1.0, help="a read fails too when every channel's value has stayed exactly the same for "
+        "this long: a live sensor's noise moves its last bits at every sample, a sensor gone "
+        "to sleep or a driver handing back its last reading does not; 0: never", unit="s",
+        min=0.0, max=60.0,
+    )
 
     def __post_init__(self) -> None:
         m = [list(r) for r in self.camera_from_imu]

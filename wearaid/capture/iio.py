@@ -16,7 +16,9 @@ Without a gyroscope the filter is the accelerometer's low-pass alone, with the s
 ``accel_only_tau_s``: smoothing more lags a nod by more than it removes of the gait's sway.
 The up is turned into the camera's frame by ``camera_from_imu``. A read raises
 :class:`~wearaid.errors.DeviceError` once no good sample has come for ``stale_s`` (the device
-unplugged, its files unreadable, its values not numbers), naming the file and what was in it:
+unplugged, its files unreadable, its values not numbers, or every value unchanged for
+``stuck_s``: a live sensor's noise moves its last bits at every sample), naming the file and
+what was in it:
 the daemon then tells the walker the IMU is offline and estimates up from the cloud.
 """
 
@@ -266,6 +268,8 @@ class IioImu(Imu):
         self._where = config.device
         self._up = np.array([0.0, 0.0, 1.0])
         self._t_ok = -math.inf
+        self._values: NDArray[np.float64] | None = None  # the last sample's, every channel
+        self._changed_t = -math.inf  # when a value last changed
         self._last_error = ""
         self.errors = 0  # samples that failed to read
         self.connections = 0  # times the device was found and opened
@@ -299,7 +303,8 @@ class IioImu(Imu):
         with self._lock:
             self._accel, self._gyro, self._where = accel, gyro, where
             self._up = first / norm
-            self._t_ok = self._clock()
+            self._t_ok = self._changed_t = self._clock()
+            self._values = None
             self._last_error = ""
             self.connections += 1
 
@@ -317,9 +322,20 @@ class IioImu(Imu):
         now = self._clock()
         dt = min(max(now - t_prev, 0.0), 0.5)
         tau = self._config.filter_tau_s if gyro is not None else self._config.accel_only_tau_s
+        values = accel if gyro is None else np.concatenate([accel, gyro])
         with self._lock:
             self._up = fuse_up(self._up, accel, gyro, dt, tau, self._config.accel_tolerance_g)
-            self._t_ok = now
+            if self._values is None or not np.array_equal(values, self._values):
+                self._changed_t = now
+            self._values = values
+            unchanged = now - self._changed_t
+            if 0 < self._config.stuck_s < unchanged:  # not a good sample: the reads go stale
+                self._last_error = (
+                    f"imu: {self._where}: every value the same for {unchanged:.1f} s (the "
+                    f"accelerometer at {accel.round(4).tolist()} m/s²): stuck, a sensor asleep "
+                    "or a driver handing back its last reading (imu.iio.stuck_s)")
+            else:
+                self._t_ok = now
         return now
 
     def _run(self) -> None:
