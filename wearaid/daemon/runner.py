@@ -651,7 +651,10 @@ class Daemon:
         try:
             check_frame(frame, self._pipeline.depth_stage.calibration)
             if self._check_frozen(frame):
-                return  # the very same image again: nothing new in it
+                # the very same image again: nothing new in it, but a frame did come (it is
+                # the frozen check's to say so, not the no-frame timeout's)
+                self._last_frame_s = time.monotonic()
+                return
             result = self._pipeline.process(frame)
         except DataError as exc:
             self.stats.bad_frames += 1
