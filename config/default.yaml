@@ -87,7 +87,7 @@ planes:
     azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.04,
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
     min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0,
-    ground_straddle_m: 0.04, ground_straddle_median_m: 0.08}
+    ground_straddle_m: 0.04, ground_straddle_median_m: 0.08, fill_unassigned_px: 6.0}
   risers: {enabled: true, min_rise_m: 0.04, max_rise_m: 0.30, min_level_points: 300, min_columns: 12,
     max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0,
     flight_enabled: true, flight_min_steps: 3, flight_rise_m: [0.09, 0.22], flight_tolerance_m: 0.03,

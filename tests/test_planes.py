@@ -13,7 +13,7 @@ import pytest
 from numpy.typing import NDArray
 from scenes import ramp_cloud, stepped_cloud
 
-from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_OTHER, LABEL_VERTICAL
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.cli import main
 from wearaid.config import CONFIG_DIR, load_config
 from wearaid.errors import DataError
@@ -1046,3 +1046,47 @@ def test_level_ground_is_not_searched_for_risers() -> None:
     min_tilt = CONFIG.planes.risers.plateau_min_tilt_deg
     assert not any(p.cls == HORIZONTAL and p.tilt_deg >= min_tilt for p in on.planes)
     assert np.array_equal(off.labels, on.labels)
+
+
+def test_unassigned_points_take_their_nearest_classed_neighbours_class() -> None:
+    """``fill_unassigned``: a point with no class takes the nearest classed pixel's within the
+    radius (so a hole in a level stays level and one beside a face takes the face's); a
+    point farther than that, or no point at all, stays unclassed, and a filled pixel passes
+    nothing on."""
+    from wearaid.planes import _kernels
+
+    height, width = 20, 30
+    points = np.ones((height, width, 3), dtype=np.float32)
+    labels = np.full((height, width), LABEL_NONE, dtype=np.uint8)
+    labels[:, :10] = LABEL_HORIZONTAL
+    labels[:, 20:] = LABEL_VERTICAL
+    points[0, 15] = np.nan  # no point there: nothing to classify
+    out = _kernels.fill_unassigned(points, labels, LABEL_NONE, 3)
+    assert (out[:, 10:13] == LABEL_HORIZONTAL).all()  # within 3 px of the level
+    assert (out[:, 17:20] == LABEL_VERTICAL).all()  # within 3 px of the face
+    assert (out[1:, 13:17] == LABEL_NONE).all()  # 4 px or more from both: left alone
+    assert out[0, 15] == LABEL_NONE
+    np.testing.assert_array_equal(out[:, :10], labels[:, :10])
+
+
+def test_the_detector_leaves_no_point_unassigned_that_has_a_classed_neighbour() -> None:
+    """On a rendered frame the final labels leave no point unclassed within
+    ``clustering.fill_unassigned_px`` of a classed one; with 0 some are left (cluttered_street
+    at 0.5 s: 568 points, its box's and pole's outlier voxels; 18 with it, and the frame 0.063 ->
+    0.056 wrong), and they were wrong by definition."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    frame = next(scenario_frames(["cluttered_street"], CONFIG, [0.5], seed=0))
+    off = dataclasses.replace(
+        CONFIG, planes=dataclasses.replace(CONFIG.planes, clustering=dataclasses.replace(
+            CONFIG.planes.clustering, fill_unassigned_px=0.0)))
+    valid = np.isfinite(frame.points[..., 2])
+    left = {}
+    mis = {}
+    for name, config in (("on", CONFIG), ("off", off)):
+        model, _ = run_method(frame, config, "tensor_voting")
+        left[name] = int((valid & (model.labels == LABEL_NONE)).sum())
+        mis[name] = misclassification(model.labels, frame.labels, frame.points)[0]
+    assert left["off"] > 100
+    assert left["on"] < 0.2 * left["off"]
+    assert mis["on"] < mis["off"]

@@ -209,6 +209,41 @@ def compose_labels(
 
 
 @_jit
+def fill_unassigned(
+    pts: NDArray[np.float32], labels: NDArray[np.uint8], none: int, max_r: int
+) -> NDArray[np.uint8]:
+    """The labels with each pixel that has a point but class ``none`` given the class of the
+    nearest pixel (Euclidean, within ``max_r``) that has one; the first found on a tie,
+    scanning rows then columns. Only the input's classes are copied: nothing filled spreads."""
+    height, width = labels.shape
+    out = labels.copy()
+    for r in range(height):
+        for c in range(width):
+            if labels[r, c] != none:
+                continue
+            z = pts[r, c, 2]
+            if not (math.isfinite(pts[r, c, 0]) and math.isfinite(pts[r, c, 1]) and z > 0
+                    and z < math.inf):
+                continue
+            best_d = max_r * max_r + 1
+            best = none
+            for dr in range(-max_r, max_r + 1):
+                rr = r + dr
+                if rr < 0 or rr >= height:
+                    continue
+                for dc in range(-max_r, max_r + 1):
+                    cc = c + dc
+                    if cc < 0 or cc >= width:
+                        continue
+                    d = dr * dr + dc * dc
+                    if d < best_d and labels[rr, cc] != none:
+                        best_d = d
+                        best = labels[rr, cc]
+            out[r, c] = best
+    return out
+
+
+@_jit
 def sum_rows_by_index(index: NDArray[np.int64], rows: NDArray[np.float64],
                       n_out: int) -> NDArray[np.float64]:
     """(n_out, C): the rows of ``rows`` (N, C) added up by ``index`` (N,), in order; rows whose

@@ -160,6 +160,12 @@ class ClusterConfig:
         "fitted constrained upright (a riser's thin band cannot fix its tilt); 0 never",
         unit="deg", min=0.0, max=45.0,
     )
+    fill_unassigned_px: float = param(
+        6.0, help="a point that joined no plane and whose voxel and cell have no class either "
+        "(an outlier voxel, a cell too sparse to fit) takes the class of the nearest pixel "
+        "that has one, within this many pixels (at 320 px width); 0 leaves it unassigned",
+        unit="px", min=0.0, max=64.0,
+    )
 
 
 @dataclass(frozen=True)

@@ -943,6 +943,11 @@ def detect_planes(
                                ref_height, config.risers)
         fy = float(K[1, 1]) if K is not None else fx
         labels = plateau_risers(points, seg_img, planes, labels, rotation, fy, config.risers)
+    # ---- a point with no class at all takes its nearest classed neighbour's (the surfaces
+    # are piecewise smooth in the image; left unassigned it is wrong whatever it is)
+    fill_r = round(cfg.fill_unassigned_px * points.shape[1] / 320.0)
+    if fill_r > 0:
+        labels = _kernels.fill_unassigned(points, labels, LABEL_NONE, fill_r)
     t3 = time.perf_counter()
     return PlanarModel(
         planes=planes,
