@@ -111,7 +111,7 @@ hazards:
     reference_width_px: 320
     corridor_half_width_m: 0.6
     max_range_m: 6.0
-    min_sight_fraction: 0.25   # a frame with depth on less of its lower half is not looked at
+    min_sight_fraction: 0.2    # a frame with depth on less of its lower half is not looked at
     step_min_m: 0.04
     small_step_m: 0.08
     min_riser_points: 30

@@ -404,7 +404,7 @@ def test_a_covered_eyepiece_is_vision_blocked_announced_then_vision_back(tmp_pat
     assert len(blocked) == 1 and blocked[0]["fraction"] < 0.15
     offline = next(r for r in records if r["event"] == "vision_offline")
     assert "eyepiece blocked" in offline["reason"]
-    assert "hazards.rules.min_sight_fraction 0.25" in offline["reason"]
+    assert "hazards.rules.min_sight_fraction 0.2 " in offline["reason"]
     unblocked = next(r for r in records if r["event"] == "vision_unblocked")
     assert unblocked["fraction"] > 0.6
     restored = next(r for r in records if r["event"] == "vision_restored")

@@ -804,7 +804,7 @@ def test_a_covered_eyepiece_is_not_looked_at_for_hazards() -> None:
     few percent of the pixels at random depths: with the rule off those made phantom
     obstacles in most covered frames. Under hazards.rules.min_sight_fraction a frame gives
     no observation at all; the walk's own frames see far more than that."""
-    assert CONFIG.hazards.rules.min_sight_fraction == 0.25
+    assert CONFIG.hazards.rules.min_sight_fraction == 0.2
     walk = _covered_walk(CONFIG.hazards.rules.min_sight_fraction)
     covered = [(t, s, n) for t, s, n in walk if 1.0 <= t < 2.5]
     clear = [(t, s, n) for t, s, n in walk if not 1.0 <= t < 2.5]

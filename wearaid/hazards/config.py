@@ -44,11 +44,11 @@ class RuleConfig:
     max_range_m: float = param(6.0, help="hazards farther than this are not reported", unit="m",
                                min=1.0, max=20.0)
     min_sight_fraction: float = param(
-        0.25, help="a frame whose cloud has a point on fewer than this share of its lower "
+        0.2, help="a frame whose cloud has a point on fewer than this share of its lower "
         "half's pixels (where the ground ahead is) is not looked at for hazards: a covered or "
         "blinded eyepiece's sensor noise matches on 2-12% of them, at random depths that make "
-        "phantom obstacles (measured); every simulated walk's frames have 64-80%, a real street "
-        "74%", min=0.0, max=1.0,
+        "phantom obstacles (measured); the simulated walks' frames have 29-76% (29-34% passing "
+        "a pole within the 0.47 m the matcher reaches), a real street 74%", min=0.0, max=1.0,
     )  # fmt: skip
     step_min_m: float = param(0.04, help="smallest change of walkable height that is a step",
                               unit="m", min=0.01, max=0.2)
