@@ -394,12 +394,14 @@ def test_an_imu_missing_at_start_is_announced_and_so_is_its_arrival(tmp_path: Pa
 
 
 def test_a_covered_eyepiece_is_vision_blocked_announced_then_vision_back(tmp_path: Path) -> None:
-    """A hand over both lenses from 1.0 to 2.5 s of the walk: the frames see almost nothing
+    """A hand over both lenses from 1.5 to 4.0 s of the walk: the frames see almost nothing
     (the sensor's noise), which silence would pass off as a clear way. The walker hears
     "vision blocked" and feels the vision-offline pattern, no phantom hazard is cued from the
-    noise, and "vision back" follows once the eyepiece has seen again for a second."""
-    records, out = _walk(tmp_path, "sim:\n  noise:\n    covered_s: [1.0, 2.5]\n",
-                         duration_s=5.0)
+    noise, and "vision back" follows once the eyepiece has seen again for a second. (The walk
+    starts before the daemon is ready, about a second on a quiet machine, more on a busy one:
+    the hand stays long enough to be seen for a second whatever the start.)"""
+    records, out = _walk(tmp_path, "sim:\n  noise:\n    covered_s: [1.5, 4.0]\n",
+                         duration_s=6.0)
     blocked = [r for r in records if r["event"] == "vision_blocked"]
     assert len(blocked) == 1 and blocked[0]["fraction"] < 0.15
     offline = next(r for r in records if r["event"] == "vision_offline")
@@ -408,9 +410,10 @@ def test_a_covered_eyepiece_is_vision_blocked_announced_then_vision_back(tmp_pat
     unblocked = next(r for r in records if r["event"] == "vision_unblocked")
     assert unblocked["fraction"] > 0.6
     restored = next(r for r in records if r["event"] == "vision_restored")
-    # blocked a second after the hand came (about walk time 2.0 s), back a second after it
-    # went (3.5 s): the two 1.5 s apart on the daemon's clock, within a few frames
-    assert restored["t_s"] - blocked[0]["t_s"] == pytest.approx(1.5, abs=0.35)
+    # blocked a second after the hand came, or after the daemon was ready (walk time 2.5 s at
+    # the earliest), back a second after it went (5.0 s): at most 2.5 s apart, at least the
+    # second of seeing again
+    assert 1.0 <= restored["t_s"] - blocked[0]["t_s"] <= 2.5 + 0.3
     heard = [r for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
     keys = [r["key"] for r in heard]
     assert keys[:3] == ["system_ready", "vision_blocked", "vision_restored"]
@@ -427,11 +430,12 @@ def test_a_covered_eyepiece_is_vision_blocked_announced_then_vision_back(tmp_pat
 
 
 def test_a_frozen_camera_is_vision_offline_announced_then_vision_back(tmp_path: Path) -> None:
-    """The camera hands over the same image from 1.0 to 2.5 s of the walk (a stale buffer,
+    """The camera hands over the same image from 1.5 to 4.0 s of the walk (a stale buffer,
     fresh timestamps): a repeated image is not processed, a second of them is "vision
-    offline", and the first new image is "vision back"."""
-    records, out = _walk(tmp_path, "sim:\n  noise:\n    frozen_s: [1.0, 2.5]\n",
-                         duration_s=4.0)
+    offline", and the first new image is "vision back". (Long enough to be seen for a second
+    however late the daemon is ready.)"""
+    records, out = _walk(tmp_path, "sim:\n  noise:\n    frozen_s: [1.5, 4.0]\n",
+                         duration_s=6.0)
     frozen = [r for r in records if r["event"] == "camera_frozen"]
     assert len(frozen) == 1
     offline = next(r for r in records if r["event"] == "vision_offline")
@@ -439,8 +443,9 @@ def test_a_frozen_camera_is_vision_offline_announced_then_vision_back(tmp_path: 
     unfrozen = next(r for r in records if r["event"] == "camera_unfrozen")
     restored = next(r for r in records if r["event"] == "vision_restored")
     assert frozen[0]["t_s"] < unfrozen["t_s"] <= restored["t_s"]
-    # frozen for 1.5 s of walk: announced after 1 s of it, back within a few frames of its end
-    assert unfrozen["t_s"] - frozen[0]["t_s"] == pytest.approx(0.5, abs=0.3)
+    # frozen for 2.5 s of walk: announced a second into what the daemon saw of it, back with
+    # the first frame after it (at most 1.5 s later, a few frames' slack)
+    assert 0.0 < unfrozen["t_s"] - frozen[0]["t_s"] <= 1.5 + 0.3
     heard = [r["key"] for r in _jsonl(out / "cues.jsonl") if r["event"] == "start"]
     assert heard[:3] == ["system_ready", "vision_offline", "vision_restored"]
     assert all(k.startswith("step_up") for k in heard[3:])

@@ -663,6 +663,13 @@ def test_hazard_free_walk_stays_silent_with_two_seeds() -> None:
     assert [s["tracks"] for s in report["scenarios"]] == [0, 0]
     assert [p["seed"] for p in report["per_seed"]] == [0, 1]
     assert report["overall"]["hazard_free_false_alarms_per_min"] == 0.0
+    # every frame seen well clear of hazards.rules.min_sight_fraction (0.75 measured)
+    for walk in report["scenarios"]:
+        sight = walk["sight"]
+        assert sight["not_looked_at"] == 0
+        assert 0.6 < sight["min"] <= sight["p5"] <= sight["median"] <= 1.0
+    pooled = report["overall"]["sight"]
+    assert pooled["min"] == min(w["sight"]["min"] for w in report["scenarios"])
 
 
 def _kinect_flight(shared_data: Path, tmp_path: Path, which: str = "0001") -> Observation:

@@ -236,6 +236,14 @@ def _eval_hazards(args: argparse.Namespace) -> int:
             print(f"up deg: the stream's up against gravity over {up['frames']} frames: mean "
                   f"{up['mean']:.2f}, p95 {up['p95']:.2f}, max {up['max']:.2f}; "
                   f"{up['over_3deg']} frames beyond 3 deg")
+        sight = o.get("sight")
+        if sight is not None:
+            lowest = min((s for s in report["scenarios"] if s.get("sight")),
+                         key=lambda s: s["sight"]["min"])
+            print(f"sight: the share of the lower half with depth, lowest {sight['min']:.2f} "
+                  f"({lowest['name']}), p5 {sight['p5']:.2f}, median {sight['median']:.2f}; "
+                  f"{sight['not_looked_at']} frames under hazards.rules.min_sight_fraction "
+                  f"{config.hazards.rules.min_sight_fraction:g}, not looked at for hazards")
     for fr in frame_reports:
         print(f"{fr['name']}:")
         print_table(["type", "distance m", "bearing deg", "height m", "steps", "riser m",

@@ -170,6 +170,7 @@ def evaluate_walk(
     min_distance = [math.inf] * len(scenario.expect)
     ms: list[float] = []
     up_errors: list[float] = []  # the stream's up against the truth's, each frame that has it
+    sights: list[float] = []  # each frame's share of the lower half with depth
     t_last = 0.0
     offset_px: float | None = None  # the stream's disparity offset at the walk's end
     camera: Any
@@ -192,6 +193,7 @@ def evaluate_walk(
                 sample = imu.read()
             result = pipeline.process(frame, sample.up if sample is not None else None)
             ms.append(result.timings_ms["total"])
+            sights.append(result.sight)
             if frame.truth is not None:
                 up_errors.append(angle_deg(result.model.up, frame.truth.up))
             offset_px = result.offset.estimate
@@ -222,8 +224,10 @@ def evaluate_walk(
     measures["median_ms"] = _median(ms)
     measures["disparity_offset_px"] = offset_px
     measures["up_error_deg"] = up_error_summary(up_errors)
+    measures["sight"] = sight_summary(sights, config.hazards.rules.min_sight_fraction)
     raw = {"types": types, "min_distance": min_distance, "matches": matches, "tracks": tracks,
-           "minutes": minutes, "name": scenario.name, "up_errors": up_errors}
+           "minutes": minutes, "name": scenario.name, "up_errors": up_errors, "sights": sights,
+           "min_sight": config.hazards.rules.min_sight_fraction}
     return measures, raw
 
 
@@ -239,6 +243,17 @@ def up_error_summary(errors: Sequence[float]) -> dict[str, Any] | None:
     e = np.asarray(errors, dtype=np.float64)
     return {"frames": len(e), "mean": float(e.mean()), "p95": float(np.percentile(e, 95)),
             "max": float(e.max()), "over_3deg": int((e > UP_ERROR_LIMIT_DEG).sum())}
+
+
+def sight_summary(sights: Sequence[float], min_sight: float) -> dict[str, Any] | None:
+    """How much of the lower half had depth over a walk's frames, and how many frames saw
+    too little to be looked at for hazards (``hazards.rules.min_sight_fraction``): a depth
+    change that eats into the margin shows here before a walk goes blind."""
+    if not sights:
+        return None
+    s = np.asarray(sights, dtype=np.float64)
+    return {"min": float(s.min()), "p5": float(np.percentile(s, 5)), "median": float(np.median(s)),
+            "not_looked_at": int((s < min_sight).sum())}
 
 
 def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -260,6 +275,9 @@ def pool(raws: Sequence[dict[str, Any]]) -> dict[str, Any]:
         minutes += raw["minutes"]
     out = scenario_measures(len(types), types, min_distance, matches, tracks, minutes)
     out["up_error_deg"] = up_error_summary([e for r in raws for e in r.get("up_errors", [])])
+    if raws:
+        out["sight"] = sight_summary([s for r in raws for s in r.get("sights", [])],
+                                     float(raws[0].get("min_sight", 0.0)))
     falls = [i for i, t in enumerate(types) if t in ("step_down", "stairs_down", "drop_off")]
     out["missed_falls"] = sum(1 for i in falls if not any(m.expected == i for m in matches))
     steps = [i for i, t in enumerate(types) if t in ("step_up", "step_down", "stairs_up",
