@@ -25,7 +25,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator, MutableMapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import FrameType
 from typing import IO, Any
@@ -1086,14 +1086,10 @@ class Daemon:
             self._player.reload(new.cues, bank=bank)
         self.config = new
         # The monitors keep what they know (blocked or not, since when), with the new bounds.
-        d = new.daemon
-        self._imu_health.restored_after_s = d.imu_restored_after_s
-        self._sight.min_fraction = new.hazards.rules.min_sight_fraction
-        self._sight.lost_after_s = d.sight_lost_after_s
-        self._sight.restored_fraction = max(d.sight_restored_fraction,
-                                            new.hazards.rules.min_sight_fraction)
-        self._sight.restored_after_s = d.sight_restored_after_s
-        self._frozen.after_s = d.frozen_after_s
+        self._imu_health.restored_after_s = new.daemon.imu_restored_after_s
+        self._sight = replace(self._new_sight_monitor(), blocked=self._sight.blocked,
+                              since=self._sight.since)
+        self._frozen.after_s = new.daemon.frozen_after_s
         self.stats.reloads_applied += 1
         self.log.info("reload_applied", changed=changed, cue_buffers=bank.report.buffers)
         if needs_restart:
