@@ -68,6 +68,11 @@ depth:
   dither_px: 0.5               # two matches half a pixel apart, averaged (cancels pixel locking)
   dither_agreement_px: 1.0
   dither_flip: false           # true: the second match upside down (cancels the paths' lag toward rows above)
+  fattening_reach_px: 6        # a match beside a depth edge, on the far side of the image's outline,
+  fattening_jump_px: 1.0       #   carries the nearer surface's disparity: left unknown (0: off)
+  fattening_jump_share: 0.15
+  fattening_min_edge: 10.0
+  fattening_hole_px: 8
   mode: sgbm_3way
   process_width_px: 320        # a 640x480 pair is matched at 320x240, and fine_rows of it (the next
   fine_rows: [0.45, 1.0]       #   1-3 m) again at 640x480, folded in; 0: at the camera's own size
@@ -87,7 +92,8 @@ planes:
     azimuth_bin_deg: 3.0, azimuth_window_deg: 15.0, offset_bin_m: 0.01, offset_sigma_m: 0.005, offset_sigma_max_m: 0.04,
     min_plane_separation_m: 0.035, min_upright_separation_m: 0.08, max_offset_peaks: 24,
     min_plane_points: 60, point_inlier_m: 0.03, point_inlier_max_m: 0.15, upright_snap_deg: 35.0,
-    ground_straddle_m: 0.04, ground_straddle_median_m: 0.08, fill_unassigned_px: 6.0}
+    ground_straddle_m: 0.04, ground_straddle_median_m: 0.08, fill_unassigned_px: 6.0,
+    edge_snap_px: 2.0, edge_snap_min_edge: 6.0, edge_snap_ratio: 1.5, edge_snap_min_run_px: 3.0, edge_snap_blur_px: 5}
   risers: {enabled: true, min_rise_m: 0.04, max_rise_m: 0.30, min_level_points: 300, min_columns: 12,
     max_gap_px: 24.0, min_run_px: 3, margin_px: 16.0,
     flight_enabled: true, flight_min_steps: 3, flight_rise_m: [0.09, 0.22], flight_tolerance_m: 0.03,

@@ -398,3 +398,85 @@ def test_the_fine_rows_measure_a_flight_downs_treads_better() -> None:
 def test_fine_rows_must_run_top_to_bottom() -> None:
     with pytest.raises(ValueError, match=r"fine_rows: expected \[top, bottom\].*\[0.8, 0.2\]"):
         replace(CONFIG.depth, fine_rows=(0.8, 0.2))
+
+
+def _pole_scene(fattened_px: int, occluded_px: int, contrast: int) -> tuple[
+        NDArray[np.float32], NDArray[np.uint8]]:
+    """A row-wise scene: textured pavement at 5 px of disparity, a pole at 20 px over columns
+    40-59 (``contrast`` grey levels brighter), whose disparity the matcher has spread
+    ``fattened_px`` columns onto the pavement each side; the ``occluded_px`` columns left of
+    that unknown (the pavement the right camera cannot see)."""
+    rng = np.random.default_rng(3)
+    image = np.clip(100 + rng.normal(0, 2, (30, 100)), 0, 255)
+    image[:, 40:60] += contrast
+    disp = np.full((30, 100), 5.0, dtype=np.float32) + rng.normal(0, 0.05, (30, 100)).astype(
+        np.float32)
+    disp[:, 40 - fattened_px: 60 + fattened_px] = 20.0
+    disp[:, 40 - fattened_px - occluded_px: 40 - fattened_px] = np.nan
+    return disp, np.clip(image, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("occluded_px", [0, 6, 20])
+def test_the_pavement_beside_a_pole_that_took_the_poles_disparity_is_dropped(
+        occluded_px: int) -> None:
+    from wearaid.depth.stereo import fattened
+
+    disp, image = _pole_scene(fattened_px=4, occluded_px=occluded_px, contrast=60)
+    out = fattened(disp, image, CONFIG.depth)
+    # the four fattened columns each side, every row; the pole and the pavement kept
+    assert out[:, 36:40].all() and out[:, 60:64].all()
+    assert not out[:, 40:60].any()
+    assert not out[:, :36 - occluded_px].any() and not out[:, 64:].any()
+
+
+def test_no_outline_or_no_depth_edge_no_trim() -> None:
+    from wearaid.depth.stereo import fattened
+
+    # A pole the colour of the pavement: where its outline is cannot be told, nothing goes.
+    disp, image = _pole_scene(fattened_px=4, occluded_px=6, contrast=0)
+    assert not fattened(disp, image, CONFIG.depth).any()
+    # A ground sloping away (disparity falling 0.35 px a row, as a 1.65 m high camera with
+    # KITTI's baseline sees it), with strong texture edges: a slope is no depth edge.
+    rows = np.arange(60, dtype=np.float32)[:, None]
+    disp = np.broadcast_to(30.0 - 0.35 * rows, (60, 80)).astype(np.float32).copy()
+    stripes = np.where((np.arange(60) // 3) % 2 == 0, 60, 160)[:, None]
+    image = np.broadcast_to(stripes, (60, 80)).astype(np.uint8).copy()
+    assert not fattened(disp, image, CONFIG.depth).any()
+    assert not fattened(disp.T.copy(), image.T.copy(), CONFIG.depth).any()
+
+
+def test_the_trim_drops_mostly_wrong_matches_at_a_rendered_poles_edges() -> None:
+    """The pole walk and the cluttered street through the whole depth stage, with the trim and
+    without: of the matches it drops, most were more than a pixel off the rendered truth."""
+    from wearaid.sim.render import renderer_for, rig_calibration
+    from wearaid.sim.scenario import load_scenario
+
+    for name, t_s in (("pole", 3.0), ("cluttered_street", 6.5)):
+        rendered = renderer_for(load_scenario(name), CONFIG.sim).render(t_s, 0)
+        disps = {}
+        for reach in (CONFIG.depth.fattening_reach_px, 0):
+            stage = DepthStage(rig_calibration(CONFIG.sim),
+                               replace(CONFIG.depth, fattening_reach_px=reach))
+            disps[reach] = stage.process(rendered.left, rendered.right).disparity
+            truth = stage.K[0, 0] * stage.baseline_m / rendered.depth
+        kept, untrimmed = disps[CONFIG.depth.fattening_reach_px], disps[0]
+        dropped = np.isfinite(untrimmed) & ~np.isfinite(kept) & np.isfinite(truth)
+        assert not (np.isfinite(kept) & ~np.isfinite(untrimmed)).any()
+        assert dropped.sum() > 300
+        wrong = np.abs(untrimmed[dropped] - truth[dropped]) > 1.0
+        assert wrong.mean() > 0.6, (name, wrong.mean())
+        assert dropped.sum() < 0.05 * np.isfinite(untrimmed).sum()
+
+
+def test_the_trim_lowers_the_real_pairs_bad_matches(shared_data: Path) -> None:
+    """KITTI 000070 and Middlebury's motorcycle: the trim drops more bad matches than good."""
+    off = replace(CONFIG, depth=replace(CONFIG.depth, fattening_reach_px=0))
+    for on, untrimmed in zip(real_pairs(CONFIG, shared_data), real_pairs(off, shared_data),
+                             strict=True):
+        bad_on = on["valid_fraction"] * on["bad_pixel_rate"]
+        bad_off = untrimmed["valid_fraction"] * untrimmed["bad_pixel_rate"]
+        dropped = untrimmed["valid_fraction"] - on["valid_fraction"]
+        assert 0 < dropped < 0.05, on["name"]
+        # of the matches dropped, the share that were bad (KITTI 0.37, Middlebury 0.59): 8.5 and
+        # 5.9 times the pair's own rate
+        assert (bad_off - bad_on) / dropped > 3 * untrimmed["bad_pixel_rate"], on["name"]

@@ -1090,3 +1090,73 @@ def test_the_detector_leaves_no_point_unassigned_that_has_a_classed_neighbour() 
     assert left["off"] > 100
     assert left["on"] < 0.2 * left["off"]
     assert mis["on"] < mis["off"]
+
+
+def _riser_over_tread(boundary_row: int, edge_row: int | None, contrast: float = 80.0,
+                      width: int = 320) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """Labels upright above ``boundary_row`` and level from it down; an image lit darker above
+    ``edge_row`` (a shaded riser over a lit tread, None: no edge), with sensor noise."""
+    rng = np.random.default_rng(5)
+    labels = np.full((40, width), LABEL_HORIZONTAL, dtype=np.uint8)
+    labels[:boundary_row] = LABEL_VERTICAL
+    image = 120.0 + rng.normal(0.0, 2.0, labels.shape)
+    if edge_row is not None:
+        image[:edge_row] -= contrast
+    return labels, np.clip(image, 0, 255).astype(np.uint8)
+
+
+def test_a_class_boundary_moves_to_the_image_edge_within_its_reach() -> None:
+    from wearaid.planes.detector import snap_to_image_edges
+
+    cfg = CONFIG.planes.clustering
+    reach = round(cfg.edge_snap_px)
+    for offset in (-reach, -2, 2, reach):  # the depth edge above or below the image's
+        labels, image = _riser_over_tread(20, 20 + offset)
+        out = snap_to_image_edges(labels, image, cfg)
+        assert (out[: 20 + offset] == LABEL_VERTICAL).all(), offset
+        assert (out[20 + offset:] == LABEL_HORIZONTAL).all(), offset
+    # beyond the reach, with no edge at all, or with one too faint: left where it was
+    for edge_row, contrast in ((20 + reach + 2, 80.0), (None, 0.0), (23, 2.0)):
+        labels, image = _riser_over_tread(20, edge_row, contrast)
+        np.testing.assert_array_equal(snap_to_image_edges(labels, image, cfg), labels)
+    # across rows too: a pole's side, off its outline by the reach, moves onto it
+    edge = 20 + reach
+    labels, image = _riser_over_tread(20, edge, width=40)
+    labels, image = np.tile(labels.T, (1, 8)), np.tile(image.T, (1, 8))  # 320 wide
+    out = snap_to_image_edges(labels, image, cfg)
+    for k in range(8):
+        assert (out[:, 40 * k: 40 * k + edge] == LABEL_VERTICAL).all()
+        assert (out[:, 40 * k + edge: 40 * k + 40] == LABEL_HORIZONTAL).all()
+
+
+def test_speckled_classes_are_not_moved_and_a_wrong_image_is_named() -> None:
+    from wearaid.planes.detector import snap_to_image_edges
+
+    cfg = CONFIG.planes.clustering
+    labels, image = _riser_over_tread(20, 22)
+    # rows 18-21 a checkerboard of the two classes (a curved car body's): every run there is a
+    # pixel long, in both directions, so the image's edge at row 22, a row below the last
+    # boundary, moves nothing (with edge_snap_min_run_px 1 it would take row 21 upright)
+    rows, cols = np.mgrid[18:22, 0:labels.shape[1]]
+    labels[18:22] = np.where((rows + cols) % 2 == 0, LABEL_VERTICAL, LABEL_HORIZONTAL)
+    np.testing.assert_array_equal(snap_to_image_edges(labels, image, cfg), labels)
+    with pytest.raises(DataError, match="image: expected"):
+        snap_to_image_edges(labels, image[:, :100], cfg)
+
+
+def test_snapping_to_the_image_lowers_a_rendered_flights_misclassification() -> None:
+    """stairs_up at 3.5 s and stairs_up_6 at 4.2 s (seed 2; 0.061 -> 0.035, 0.170 -> 0.141):
+    the depth stage blurs each riser's top and bottom over a few rows; with the image the
+    boundaries move onto the shading edges where tread and riser meet."""
+    from wearaid.evaluate.planes import run_method, scenario_frames
+
+    off = dataclasses.replace(
+        CONFIG, planes=dataclasses.replace(CONFIG.planes, clustering=dataclasses.replace(
+            CONFIG.planes.clustering, edge_snap_px=0.0)))
+    frames = [*scenario_frames(["stairs_up"], CONFIG, [3.5], seed=2),
+              *scenario_frames(["stairs_up_6"], CONFIG, [4.2], seed=2)]
+    for frame in frames:
+        mis = {name: misclassification(run_method(frame, config, "tensor_voting")[0].labels,
+                                       frame.labels, frame.points)[0]
+               for name, config in (("on", CONFIG), ("off", off))}
+        assert mis["on"] < 0.85 * mis["off"], (frame.name, mis)

@@ -1,5 +1,6 @@
 """Real frames made into labelled frames: a LiDAR's sparse truth (KITTI) labelled from its own
-geometry, the road's up, the calibration read, and the KITTI street through `eval planes`."""
+geometry, the road's up, the calibration read, and the KITTI street through `eval planes`;
+Middlebury's motorcycle labelled from its dense truth, through `eval planes` too."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from wearaid.errors import DataError
 from wearaid.evaluate.frames import (
     ground_up,
     import_kitti_stereo,
+    import_middlebury_stereo,
     label_by_neighbours,
     load_labelled_frame,
     read_kitti_calib,
@@ -140,3 +142,32 @@ def test_kitti_street_through_eval_planes(
     assert scored["tensor_voting"]["scored_points"] > 20000
     assert scored["ransac"]["misclassification"] < 0.1
     assert scored["tensor_voting"]["misclassification"] < 0.07
+
+
+def test_import_middlebury_names_a_folder_that_is_not_middleburys(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["frames", "import-middlebury", str(tmp_path), "--out",
+                 str(tmp_path / "o")]) == 1
+    assert "no motorcycle_left.png" in capsys.readouterr().err
+
+
+def test_middlebury_motorcycle_through_eval_planes(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Middlebury's motorcycle (an indoor pair, dense truth) at 370x250: labelled from its
+    truth, the floor's up, scored through our own depth stage (config/middlebury.yaml)."""
+    paths = import_middlebury_stereo(shared_data / "middlebury2014_motorcycle", tmp_path)
+    frame = load_labelled_frame(paths[0])
+    assert frame.left is not None and frame.left.shape == (250, 370)
+    assert frame.labels is not None and frame.up is not None and frame.points is None
+    # the camera looks about 15 degrees down at the floor
+    assert 10.0 < np.degrees(np.arccos(-frame.up[1])) < 20.0
+    assert (frame.labels == LABEL_HORIZONTAL).sum() > 20000  # the floor, the seat
+    assert (frame.labels == LABEL_VERTICAL).sum() > 25000  # the back wall, shelves, the bike
+    assert main(["eval", "planes", str(paths[0]), "--config",
+                 str(CONFIG_DIR / "middlebury.yaml"), "--json"]) == 0
+    scored = json.loads(capsys.readouterr().out)["frames"][0]
+    assert scored["tensor_voting"]["scored_points"] > 40000
+    assert scored["ransac"]["misclassification"] < 0.12
+    assert scored["tensor_voting"]["misclassification"] < 0.1

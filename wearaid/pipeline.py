@@ -113,7 +113,7 @@ def process_frame(
     gravity = up if up is not None else frame.up
     expected_h = state.ground.camera_height_m
     model = detect_planes(depth.points, config.planes, gravity, K=depth.K,
-                          expected_camera_height_m=expected_h)
+                          expected_camera_height_m=expected_h, image=depth.left)
     offset = _read_offset(state.offset, model, gravity, depth, config)
     t1 = time.perf_counter()
     sight = sight_fraction(depth.points)

@@ -68,6 +68,31 @@ class DepthConfig:
         "(most where texture is faint); the flipped one lags the other way and the mean "
         "cancels it",
     )
+    fattening_reach_px: int = param(
+        6, help="a pixel within this distance of a depth edge, separated from the nearer "
+        "surface by an intensity edge and joined to the farther one without one, carries the "
+        "nearer one's disparity borrowed by the matching window and is left unknown "
+        "(wearaid/depth/_kernels.py); about half the window; 0 keeps every match",
+        unit="px", min=0, max=64,
+    )
+    fattening_jump_px: float = param(
+        1.0, help="a depth edge, for fattening_reach_px, is a drop in disparity of at least "
+        "this", unit="px", min=0.0, max=64.0,
+    )
+    fattening_jump_share: float = param(
+        0.15, help="... and of at least this share of the nearer pixel's disparity",
+        min=0.0, max=1.0,
+    )
+    fattening_min_edge: float = param(
+        10.0, help="the change in (lightly smoothed) intensity between two neighbouring pixels "
+        "that counts as an object's outline", unit="grey levels", min=0.0, max=255.0,
+    )
+    fattening_hole_px: int = param(
+        8, help="an unknown run at least this long beside a match counts as the farther "
+        "surface (the band occluded in the right image, before a background too plain to "
+        "match); a shorter run counts as that only where the first match beyond it, at most "
+        "64 px on, is farther", unit="px", min=1, max=4096,
+    )
     mode: str = param("sgbm_3way", help="'sgbm', 'hh' or 'sgbm_3way' (faster, 3 directions)")
     process_width_px: int = param(
         320, help="clouds are made about this wide: a wider camera's rectified pair is matched "

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from wearaid.depth._kernels import mark_fattened_rows
 from wearaid.depth.alignment import (
     AlignmentState,
     RowAlignment,
@@ -44,6 +45,38 @@ def _shift(image: NDArray[np.uint8], dx: float) -> NDArray[np.uint8]:
     return np.asarray(cv2.warpAffine(image, m, (image.shape[1], image.shape[0]),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
                       dtype=np.uint8)
+
+
+#: How far past a hole beside a match the fattening trim looks for the surface beyond it.
+FATTENING_LOOK_THROUGH_PX = 64
+
+
+def fattened(disparity: NDArray[np.float32], image: NDArray[np.uint8],
+             config: DepthConfig) -> NDArray[np.bool_]:
+    """(H, W) bool: the matches that carry a nearer surface's disparity across its outline
+    (see ``wearaid/depth/_kernels.py``), sought along rows and along columns.
+
+    ``disparity``: (H, W) float32 pixels, NaN unknown; ``image``: the left image it indexes.
+    The intensity change between neighbours is taken after a 3-tap blur across the direction
+    searched, so sensor noise on a single pixel does not make an outline.
+    """
+    out = np.zeros(disparity.shape, dtype=np.bool_)
+    if config.fattening_reach_px <= 0:
+        return out
+    grey = image.astype(np.float32)
+    args = (config.fattening_reach_px, config.fattening_jump_px, config.fattening_jump_share,
+            config.fattening_min_edge, FATTENING_LOOK_THROUGH_PX, config.fattening_hole_px)
+    across = np.asarray(cv2.GaussianBlur(grey, (1, 3), 0), dtype=np.float32)
+    edges = np.zeros_like(grey)
+    edges[:, 1:] = np.abs(across[:, 1:] - across[:, :-1])
+    mark_fattened_rows(disparity, edges, *args, out)
+    down = np.asarray(cv2.GaussianBlur(grey, (3, 1), 0), dtype=np.float32)
+    edges_t = np.zeros_like(grey.T)
+    edges_t[:, 1:] = np.abs(down.T[:, 1:] - down.T[:, :-1])
+    out_t = np.zeros(disparity.shape[::-1], dtype=np.bool_)
+    mark_fattened_rows(np.ascontiguousarray(disparity.T), edges_t, *args, out_t)
+    out |= out_t.T
+    return out
 
 
 #: The widest disparity search the automatic range takes (SGBM's memory and time grow with it).
@@ -283,6 +316,7 @@ class DepthStage:
             size = (self.config.block_size, self.config.block_size)
             texture = np.asarray(cv2.boxFilter(grad, -1, size))
             disp[texture < self.config.texture_threshold] = np.nan
+        disp[fattened(disp, left, self.config)] = np.nan
         return disp
 
     def _resized(self, image: NDArray[np.uint8], scale: int) -> NDArray[np.uint8]:

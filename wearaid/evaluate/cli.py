@@ -280,6 +280,14 @@ def _import_kitti(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import_middlebury(args: argparse.Namespace) -> int:
+    from wearaid.evaluate.frames import import_middlebury_stereo
+
+    for path in import_middlebury_stereo(Path(args.source), Path(args.out)):
+        print(path)
+    return 0
+
+
 def register(sub: Subparsers) -> None:
     """Add ``wearaid eval`` and ``wearaid frames``."""
     ev = sub.add_parser("eval", help="evaluate depth, planes and hazards against ground truth")
@@ -351,3 +359,11 @@ def register(sub: Subparsers) -> None:
     kit.add_argument("source", help="the folder with image_0, image_1, disp_occ, disp_noc, calib")
     kit.add_argument("--out", required=True, help="folder for the .npz files")
     kit.set_defaults(func=_import_kitti)
+    mid = frames_sub.add_parser(
+        "import-middlebury", help="turn Middlebury's motorcycle "
+        "(../shared/data/middlebury2014_motorcycle) into a labelled frame holding the pair at "
+        "370x250, labelled from its dense truth (score it with --config config/middlebury.yaml)"
+    )
+    mid.add_argument("source", help="the folder with motorcycle_left.png, _right.png, _disp.npz")
+    mid.add_argument("--out", required=True, help="folder for the .npz file")
+    mid.set_defaults(func=_import_middlebury)

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from wearaid.config import Config
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.stereo import DepthStage
-from wearaid.evaluate.frames import read_image
+from wearaid.evaluate.frames import MIDDLEBURY_MOTORCYCLE_CALIB, read_image
 
 BANDS_M = {"0-1": (0.0, 1.0), "1-2": (1.0, 2.0), "2-3": (2.0, 3.0), "3-5": (3.0, 5.0)}
 
@@ -147,8 +147,8 @@ def real_pairs(config: Config, folder: Path = SHARED_DATA) -> list[dict[str, Any
         with np.load(moto / "motorcycle_disp.npz") as data:
             disp = np.asarray(data["arr_0"], dtype=np.float64)
         disp[~np.isfinite(disp)] = np.nan
-        out.append(_real_pair("middlebury2014_motorcycle", left, right, disp, 994.978,
-                              0.193001, 31.086, 0.5, config))
+        out.append(_real_pair("middlebury2014_motorcycle", left, right, disp,
+                              *MIDDLEBURY_MOTORCYCLE_CALIB, 0.5, config))
     return out
 
 

@@ -377,3 +377,65 @@ def import_kitti_stereo(folder: Path, out_dir: Path) -> list[Path]:
                             labels=labels, up=up, name=np.array(f"kitti_{stem}"))
         written.append(path)
     return written
+
+
+# ----------------------------------------------------------------------------- Middlebury
+
+#: Middlebury 2014 motorcycle at the quarter size scikit-image ships (741x500): focal length
+#: (px), baseline (m) and the principal points' offset ``doffs`` (px; depth = f B / (d + doffs)).
+MIDDLEBURY_MOTORCYCLE_CALIB = (994.978, 0.193001, 31.086)
+
+
+def import_middlebury_stereo(folder: Path, out_dir: Path, *, scale: float = 0.5,
+                             calib: tuple[float, float, float] = MIDDLEBURY_MOTORCYCLE_CALIB,
+                             ) -> list[Path]:
+    """Turn Middlebury's motorcycle (``../shared/data/middlebury2014_motorcycle``) into a
+    labelled frame holding the pair, at ``scale`` of the shipped size (370x250 by default, the
+    eyepiece's 320x240 nearest).
+
+    The truth is the dense disparity's: its points' :func:`label_by_neighbours`, with the up
+    vector the floor's (the level points' plane, found with the camera's -y as the first up;
+    for this pair 15° from it, the camera 1.10 m above the floor: score with
+    ``--config config/middlebury.yaml``). The right image is moved ``doffs`` left, so the
+    pair's disparity is ``f B / depth`` as our depth stage assumes.
+    """
+    left_path = folder / "motorcycle_left.png"
+    if not left_path.is_file():
+        raise DataError(f"{folder}: no motorcycle_left.png (expected Middlebury's motorcycle)")
+    left = read_image(left_path, cv2.IMREAD_GRAYSCALE)
+    right = read_image(folder / "motorcycle_right.png", cv2.IMREAD_GRAYSCALE)
+    try:
+        with np.load(folder / "motorcycle_disp.npz") as data:
+            disp = np.asarray(data["arr_0"], dtype=np.float64)
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"{folder / 'motorcycle_disp.npz'}: unreadable disparity: {exc}") from exc
+    if right.shape != left.shape or disp.shape != left.shape:
+        raise DataError(f"{folder}: sizes differ: left {left.shape}, right {right.shape}, "
+                        f"disparity {disp.shape}")
+    f_px, baseline, doffs = calib
+    size = (round(left.shape[1] * scale), round(left.shape[0] * scale))
+    small_l = np.asarray(cv2.resize(left, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+    small_r = np.asarray(cv2.resize(right, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+    shift = np.array([[1.0, 0.0, -doffs * scale], [0.0, 1.0, 0.0]], dtype=np.float32)
+    small_r = np.asarray(cv2.warpAffine(small_r, shift, size, flags=cv2.INTER_LINEAR,
+                                        borderMode=cv2.BORDER_REPLICATE), dtype=np.uint8)
+    disp[~np.isfinite(disp)] = np.nan
+    truth = np.asarray(cv2.resize(disp.astype(np.float32), size,
+                                  interpolation=cv2.INTER_NEAREST), dtype=np.float64) * scale
+    K = np.array([[f_px * scale, 0.0, size[0] / 2.0], [0.0, f_px * scale, size[1] / 2.0],
+                  [0.0, 0.0, 1.0]])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        depth = K[0, 0] * baseline / (truth + doffs * scale)
+    points = points_from_depth(depth, K)
+    first = label_by_neighbours(points, np.array([0.0, -1.0, 0.0]), horizontal_deg=30.0)
+    floor = points[first == LABEL_HORIZONTAL].astype(np.float64)
+    if len(floor) < 500:
+        raise DataError(f"{folder}: {len(floor)} level points in the truth, need 500 for a floor")
+    up = np.linalg.svd(floor - floor.mean(axis=0), full_matrices=False)[2][2]
+    up = up if up[1] < 0 else -up
+    labels = label_by_neighbours(points, up)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "middlebury_motorcycle.npz"
+    np.savez_compressed(path, left=small_l, right=small_r, K=K, baseline_m=np.float64(baseline),
+                        labels=labels, up=up, name=np.array("middlebury_motorcycle"))
+    return [path]

@@ -331,7 +331,8 @@ def hazards_in_frame(frame: LabelledFrame, config: Config) -> list[Observation]:
         raise DataError(f"{frame.name}: needs points (or depth with K) for the hazard layer")
     K = frame.K if frame.K is not None else np.eye(3)
     model = detect_planes(frame.points, config.planes, frame.up, K=frame.K,
-                          expected_camera_height_m=config.hazards.ground.expected_camera_height_m)
+                          expected_camera_height_m=config.hazards.ground.expected_camera_height_m,
+                          image=frame.left)
     observations, _ = detect_hazards(
         model, frame.points, GroundState(config.hazards.ground.expected_camera_height_m),
         config.hazards, K,

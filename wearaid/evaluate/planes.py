@@ -190,7 +190,7 @@ def run_method(frame: EvalFrame, config: Config, method: str) -> tuple[PlanarMod
     """Detect planes with ``method``; return the model and its wall time in ms."""
     planes_cfg = dataclasses.replace(config.planes, method=method)
     t0 = time.perf_counter()
-    model = detect_planes(frame.points, planes_cfg, frame.up, K=frame.K,
+    model = detect_planes(frame.points, planes_cfg, frame.up, K=frame.K, image=frame.image,
                           expected_camera_height_m=frame.camera_height_m)
     return model, (time.perf_counter() - t0) * 1e3
 

@@ -244,6 +244,62 @@ def fill_unassigned(
 
 
 @_jit
+def snap_class_edges(labels: NDArray[np.uint8], edges: NDArray[np.float32], a_cls: int,
+                     b_cls: int, reach: int, min_edge: float, ratio: float,
+                     min_run: int) -> NDArray[np.uint8]:
+    """The labels with each boundary between classes ``a_cls`` and ``b_cls`` along a row moved
+    to the strongest intensity edge within ``reach`` pixels of it, where that edge is at least
+    ``min_edge`` and ``ratio`` times the one the boundary lies on.
+
+    ``edges[r, c]`` is the intensity change between pixels c - 1 and c of row r. A boundary
+    moves only through the two runs it separates, each keeping a pixel, and never into the
+    part of a run that the boundary before it has already moved through.
+    """
+    height, width = labels.shape
+    out = labels.copy()
+    for r in range(height):
+        start = 0  # the first pixel of the row a boundary may still move through
+        c = 0
+        while c < width - 1:
+            a, b = labels[r, c], labels[r, c + 1]
+            if a == b or not ((a == a_cls and b == b_cls) or (a == b_cls and b == a_cls)):
+                c += 1
+                continue
+            lo = c  # the runs' pixels within reach: a over [lo, c], b over [c + 1, hi]
+            while lo - 1 >= start and labels[r, lo - 1] == a and c - (lo - 1) <= reach:
+                lo -= 1
+            hi = c + 1
+            while hi + 1 < width and labels[r, hi + 1] == b and hi + 1 - (c + 1) <= reach:
+                hi += 1
+            # Both runs whole (not only within reach) at least min_run long: a boundary in
+            # speckled labels (a car's curved body) is no surface's edge to move.
+            run_a = c - lo + 1
+            while run_a < min_run and c - run_a >= 0 and labels[r, c - run_a] == a:
+                run_a += 1
+            run_b = hi - c
+            while run_b < min_run and c + 1 + run_b < width and labels[r, c + 1 + run_b] == b:
+                run_b += 1
+            if run_a < min_run or run_b < min_run:
+                start = c + 1
+                c += 1
+                continue
+            here = edges[r, c + 1]
+            best, best_e = c + 1, here
+            for k in range(lo + 1, hi + 1):  # the boundary between k - 1 and k
+                if edges[r, k] > best_e:
+                    best, best_e = k, edges[r, k]
+            if best != c + 1 and best_e >= min_edge and best_e >= ratio * here:
+                for k in range(min(best, c + 1), max(best, c + 1)):
+                    out[r, k] = b if best < c + 1 else a
+                start = max(best, c + 1)
+                c = start
+            else:
+                start = c + 1
+                c += 1
+    return out
+
+
+@_jit
 def sum_rows_by_index(index: NDArray[np.int64], rows: NDArray[np.float64],
                       n_out: int) -> NDArray[np.float64]:
     """(n_out, C): the rows of ``rows`` (N, C) added up by ``index`` (N,), in order; rows whose

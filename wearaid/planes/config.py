@@ -166,6 +166,32 @@ class ClusterConfig:
         "that has one, within this many pixels (at 320 px width); 0 leaves it unassigned",
         unit="px", min=0.0, max=64.0,
     )
+    edge_snap_px: float = param(
+        2.0, help="with the image, a boundary between a level and an upright class moves to "
+        "the strongest intensity edge within this many pixels (at 320 px width) across it: "
+        "the matching window blurs a depth edge over half its width, while a tread and its "
+        "riser, lit from different angles, meet at an edge in the image. 4 px helped the "
+        "simulator more but hurt both real stereo frames (shadows and texture edges near a "
+        "boundary, KITTI's cars, Middlebury's tyres); 0 leaves them",
+        unit="px", min=0.0, max=32.0,
+    )
+    edge_snap_min_edge: float = param(
+        6.0, help="the smallest intensity change (between neighbours, after a blur along the "
+        "boundary) a boundary moves to", unit="grey levels", min=0.0, max=255.0,
+    )
+    edge_snap_ratio: float = param(
+        1.5, help="... and it must be this many times the change where the boundary lies",
+        min=1.0, max=100.0,
+    )
+    edge_snap_min_run_px: float = param(
+        3.0, help="a boundary moves only where the class on each side of it runs this many "
+        "pixels (at 320 px width) along the line searched: speckled classes (a car's curved "
+        "body) have no surface edge to find", unit="px", min=1.0, max=64.0,
+    )
+    edge_snap_blur_px: int = param(
+        5, help="the box blur along the boundary's direction before the change is taken "
+        "(noise on single pixels makes no edge)", unit="px", min=1, max=31,
+    )
 
 
 @dataclass(frozen=True)

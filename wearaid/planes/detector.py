@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import uniform_filter1d
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_NONE, LABEL_OTHER, LABEL_VERTICAL
 from wearaid.errors import DataError
@@ -814,6 +815,7 @@ def detect_planes(
     *,
     K: NDArray[np.float64] | None = None,
     expected_camera_height_m: float = 1.6,
+    image: NDArray[np.uint8] | None = None,
 ) -> PlanarModel:
     """Build the piecewise planar model of an organized cloud.
 
@@ -824,6 +826,9 @@ def detect_planes(
     up : (3,) float64 gravity-up in the camera frame from an IMU, or None to estimate it
     K : (3, 3) intrinsics (None: the focal length is recovered from the points)
     expected_camera_height_m : prior camera height, to recognise the ground plane
+    image : (H, W) uint8, the grey image the cloud indexes (the rectified left); with it the
+        boundaries between level and upright points move to its edges
+        (``clustering.edge_snap_px``)
 
     Returns
     -------
@@ -948,6 +953,8 @@ def detect_planes(
     fill_r = round(cfg.fill_unassigned_px * points.shape[1] / 320.0)
     if fill_r > 0:
         labels = _kernels.fill_unassigned(points, labels, LABEL_NONE, fill_r)
+    if image is not None:
+        labels = snap_to_image_edges(labels, image, cfg)
     t3 = time.perf_counter()
     return PlanarModel(
         planes=planes,
@@ -964,6 +971,38 @@ def detect_planes(
             "clustering": (t3 - t2) * 1e3,
         },
     )
+
+
+def snap_to_image_edges(labels: NDArray[np.uint8], image: NDArray[np.uint8],
+                        cfg: ClusterConfig) -> NDArray[np.uint8]:
+    """The labels with each boundary between level and upright moved, along the image's
+    columns and then its rows, to the strongest intensity edge within
+    ``cfg.edge_snap_px`` of it (see ``_kernels.snap_class_edges``).
+
+    Stereo places a depth edge up to half the matching window off the true one (the window
+    straddling it is won by the stronger texture); the image, where the two surfaces meet at
+    an edge of shading or texture, places it to the pixel.
+    """
+    if not isinstance(image, np.ndarray) or image.shape != labels.shape:
+        raise DataError(f"image: expected an (H, W) image of the cloud's size {labels.shape}, "
+                        f"got shape {getattr(image, 'shape', None)}")
+    reach = round(cfg.edge_snap_px * labels.shape[1] / 320.0)
+    if reach <= 0:
+        return labels
+    grey = image.astype(np.float32)
+    args = (LABEL_HORIZONTAL, LABEL_VERTICAL, reach, cfg.edge_snap_min_edge, cfg.edge_snap_ratio,
+            max(1, round(cfg.edge_snap_min_run_px * labels.shape[1] / 320.0)))
+    # Along columns (a tread meeting its riser), blurred along rows, then along rows.
+    along_rows = uniform_filter1d(grey, cfg.edge_snap_blur_px, axis=1).T
+    edges = np.zeros_like(along_rows)
+    edges[:, 1:] = np.abs(np.diff(along_rows, axis=1))
+    labels = np.ascontiguousarray(_kernels.snap_class_edges(
+        np.ascontiguousarray(labels.T), edges, *args).T)
+    along_cols = uniform_filter1d(grey, cfg.edge_snap_blur_px, axis=0)
+    edges = np.zeros_like(along_cols)
+    edges[:, 1:] = np.abs(np.diff(along_cols, axis=1))
+    snapped: NDArray[np.uint8] = _kernels.snap_class_edges(labels, edges, *args)
+    return snapped
 
 
 def _focal_from_points(points: NDArray[np.float32]) -> float:

@@ -20,6 +20,7 @@ from dataclasses import replace
 
 import numba
 
+from wearaid.depth import _kernels as _depth_kernels
 from wearaid.planes import _kernels
 
 #: (scenario, walk time): a street with a pole, a box and a wall (most kernels), a drop-off
@@ -27,12 +28,12 @@ from wearaid.planes import _kernels
 WARM_UP_FRAMES = (("cluttered_street", 0.5), ("ledge_drop_off", 2.8), ("stairs_up", 3.5))
 
 #: Kernels compiled into the kernels that call them, never called from Python.
-CALLEES = frozenset({"add_to_sums", "solve_sums", "_find", "_union"})
+CALLEES = frozenset({"add_to_sums", "solve_sums", "_find", "_union", "_background_step", "_edge"})
 
 
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
-    """The compiled kernels of the planar detector, by name."""
-    return {name: fn for name, fn in vars(_kernels).items()
+    """The compiled kernels of the depth stage and the planar detector, by name."""
+    return {name: fn for module in (_depth_kernels, _kernels) for name, fn in vars(module).items()
             if isinstance(fn, numba.core.registry.CPUDispatcher)}
 
 
@@ -62,7 +63,7 @@ def warm_up_kernels() -> float:
         depth = stage.process(rendered.left, rendered.right, alignment=AlignmentState(),
                               measure=True)
         detect_planes(depth.points, planes, rendered.up_imu, K=depth.K,
-                      expected_camera_height_m=sim.camera_height_m)
+                      expected_camera_height_m=sim.camera_height_m, image=depth.left)
     return time.monotonic() - t0
 
 
