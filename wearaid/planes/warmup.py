@@ -28,7 +28,7 @@ from wearaid.planes import _kernels
 WARM_UP_FRAMES = (("cluttered_street", 0.5), ("ledge_drop_off", 2.8), ("stairs_up", 3.5))
 
 #: Kernels compiled into the kernels that call them, never called from Python.
-CALLEES = frozenset({"add_to_sums", "solve_sums", "_find", "_union", "_background_step", "_edge"})
+CALLEES = frozenset({"add_to_sums", "solve_sums", "_find", "_union"})
 
 
 def kernels() -> dict[str, numba.core.registry.CPUDispatcher]:
