@@ -3,7 +3,8 @@
 Rectification maps and the matcher are built once from the calibration (:class:`DepthStage`);
 each frame is then remapped, matched with OpenCV's semi-global block matching (twice, half a
 pixel apart, and averaged, to undo its sub-pixel locking; its own
-left-right consistency check and speckle filter on), and reprojected through the rectified
+left-right consistency check and speckle filter on; matches that carry a nearer surface's
+disparity across its outline trimmed, see ``fattened``), and reprojected through the rectified
 pinhole model into an (H, W, 3) float32 cloud in the left camera's frame, NaN where unknown.
 A pair wider than ``depth.process_width_px`` is matched at 1/k of its size, and its
 ``depth.fine_rows`` (the near field) once more at twice that (at most its own size), folded
