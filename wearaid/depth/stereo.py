@@ -58,25 +58,28 @@ def fattened(disparity: NDArray[np.float32], image: NDArray[np.uint8],
     (see ``wearaid/depth/_kernels.py``), sought along rows and along columns.
 
     ``disparity``: (H, W) float32 pixels, NaN unknown; ``image``: the left image it indexes.
-    The intensity change between neighbours is taken after a 3-tap blur across the direction
-    searched, so sensor noise on a single pixel does not make an outline.
     """
-    out = np.zeros(disparity.shape, dtype=np.bool_)
     if config.fattening_reach_px <= 0:
-        return out
+        return np.zeros(disparity.shape, dtype=np.bool_)
     grey = image.astype(np.float32)
-    args = (config.fattening_reach_px, config.fattening_jump_px, config.fattening_jump_share,
-            config.fattening_min_edge, FATTENING_LOOK_THROUGH_PX, config.fattening_hole_px)
-    across = np.asarray(cv2.GaussianBlur(grey, (1, 3), 0), dtype=np.float32)
-    edges = np.zeros_like(grey)
-    edges[:, 1:] = np.abs(across[:, 1:] - across[:, :-1])
-    mark_fattened_rows(disparity, edges, *args, out)
-    down = np.asarray(cv2.GaussianBlur(grey, (3, 1), 0), dtype=np.float32)
-    edges_t = np.zeros_like(grey.T)
-    edges_t[:, 1:] = np.abs(down.T[:, 1:] - down.T[:, :-1])
-    out_t = np.zeros(disparity.shape[::-1], dtype=np.bool_)
-    mark_fattened_rows(np.ascontiguousarray(disparity.T), edges_t, *args, out_t)
-    out |= out_t.T
+    along_rows = _fattened_along_rows(disparity, grey, config)
+    return along_rows | _fattened_along_rows(disparity.T, grey.T, config).T
+
+
+def _fattened_along_rows(disparity: NDArray[np.float32], grey: NDArray[np.float32],
+                         config: DepthConfig) -> NDArray[np.bool_]:
+    """:func:`fattened` searched along the rows only. The intensity change between
+    neighbours is taken after a 3-tap blur across the rows, so sensor noise on a single pixel
+    does not make an outline."""
+    across = np.asarray(cv2.GaussianBlur(np.ascontiguousarray(grey), (1, 3), 0),
+                        dtype=np.float32)
+    edges = np.zeros_like(across)
+    edges[:, 1:] = np.abs(np.diff(across, axis=1))
+    out = np.zeros(disparity.shape, dtype=np.bool_)
+    mark_fattened_rows(np.ascontiguousarray(disparity), edges, config.fattening_reach_px,
+                       config.fattening_jump_px, config.fattening_jump_share,
+                       config.fattening_min_edge, FATTENING_LOOK_THROUGH_PX,
+                       config.fattening_hole_px, out)
     return out
 
 

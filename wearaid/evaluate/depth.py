@@ -21,7 +21,11 @@ from numpy.typing import NDArray
 from wearaid.config import Config
 from wearaid.depth.calibration import StereoCalibration
 from wearaid.depth.stereo import DepthStage
-from wearaid.evaluate.frames import MIDDLEBURY_MOTORCYCLE_CALIB, read_image
+from wearaid.evaluate.frames import (
+    MIDDLEBURY_MOTORCYCLE_CALIB,
+    read_image,
+    read_middlebury_motorcycle,
+)
 
 BANDS_M = {"0-1": (0.0, 1.0), "1-2": (1.0, 2.0), "2-3": (2.0, 3.0), "3-5": (3.0, 5.0)}
 
@@ -142,12 +146,7 @@ def real_pairs(config: Config, folder: Path = SHARED_DATA) -> list[dict[str, Any
                               0.25, config))
     moto = folder / "middlebury2014_motorcycle"
     if (moto / "motorcycle_left.png").is_file():
-        left = read_image(moto / "motorcycle_left.png", cv2.IMREAD_GRAYSCALE)
-        right = read_image(moto / "motorcycle_right.png", cv2.IMREAD_GRAYSCALE)
-        with np.load(moto / "motorcycle_disp.npz") as data:
-            disp = np.asarray(data["arr_0"], dtype=np.float64)
-        disp[~np.isfinite(disp)] = np.nan
-        out.append(_real_pair("middlebury2014_motorcycle", left, right, disp,
+        out.append(_real_pair("middlebury2014_motorcycle", *read_middlebury_motorcycle(moto),
                               *MIDDLEBURY_MOTORCYCLE_CALIB, 0.5, config))
     return out
 

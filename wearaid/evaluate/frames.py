@@ -386,19 +386,11 @@ def import_kitti_stereo(folder: Path, out_dir: Path) -> list[Path]:
 MIDDLEBURY_MOTORCYCLE_CALIB = (994.978, 0.193001, 31.086)
 
 
-def import_middlebury_stereo(folder: Path, out_dir: Path, *, scale: float = 0.5,
-                             calib: tuple[float, float, float] = MIDDLEBURY_MOTORCYCLE_CALIB,
-                             ) -> list[Path]:
-    """Turn Middlebury's motorcycle (``../shared/data/middlebury2014_motorcycle``) into a
-    labelled frame holding the pair, at ``scale`` of the shipped size (370x250 by default, the
-    eyepiece's 320x240 nearest).
-
-    The truth is the dense disparity's: its points' :func:`label_by_neighbours`, with the up
-    vector the floor's (the level points' plane, found with the camera's -y as the first up;
-    for this pair 15° from it, the camera 1.10 m above the floor: score with
-    ``--config config/middlebury.yaml``). The right image is moved ``doffs`` left, so the
-    pair's disparity is ``f B / depth`` as our depth stage assumes.
-    """
+def read_middlebury_motorcycle(folder: Path) -> tuple[
+        NDArray[np.uint8], NDArray[np.uint8], NDArray[np.float64]]:
+    """Middlebury's motorcycle as shipped: the left and right grey images and the left's
+    disparity (pixels, NaN where unknown); a DataError names the file that is missing or
+    unreadable."""
     left_path = folder / "motorcycle_left.png"
     if not left_path.is_file():
         raise DataError(f"{folder}: no motorcycle_left.png (expected Middlebury's motorcycle)")
@@ -412,6 +404,24 @@ def import_middlebury_stereo(folder: Path, out_dir: Path, *, scale: float = 0.5,
     if right.shape != left.shape or disp.shape != left.shape:
         raise DataError(f"{folder}: sizes differ: left {left.shape}, right {right.shape}, "
                         f"disparity {disp.shape}")
+    disp[~np.isfinite(disp)] = np.nan
+    return left, right, disp
+
+
+def import_middlebury_stereo(folder: Path, out_dir: Path, *, scale: float = 0.5,
+                             calib: tuple[float, float, float] = MIDDLEBURY_MOTORCYCLE_CALIB,
+                             ) -> list[Path]:
+    """Turn Middlebury's motorcycle (``../shared/data/middlebury2014_motorcycle``) into a
+    labelled frame holding the pair, at ``scale`` of the shipped size (370x250 by default, the
+    eyepiece's 320x240 nearest).
+
+    The truth is the dense disparity's: its points' :func:`label_by_neighbours`, with the up
+    vector the floor's (the level points' plane, found with the camera's -y as the first up;
+    for this pair 15° from it, the camera 1.10 m above the floor: score with
+    ``--config config/middlebury.yaml``). The right image is moved ``doffs`` left, so the
+    pair's disparity is ``f B / depth`` as our depth stage assumes.
+    """
+    left, right, disp = read_middlebury_motorcycle(folder)
     f_px, baseline, doffs = calib
     size = (round(left.shape[1] * scale), round(left.shape[0] * scale))
     small_l = np.asarray(cv2.resize(left, size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
@@ -419,7 +429,6 @@ def import_middlebury_stereo(folder: Path, out_dir: Path, *, scale: float = 0.5,
     shift = np.array([[1.0, 0.0, -doffs * scale], [0.0, 1.0, 0.0]], dtype=np.float32)
     small_r = np.asarray(cv2.warpAffine(small_r, shift, size, flags=cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE), dtype=np.uint8)
-    disp[~np.isfinite(disp)] = np.nan
     truth = np.asarray(cv2.resize(disp.astype(np.float32), size,
                                   interpolation=cv2.INTER_NEAREST), dtype=np.float64) * scale
     K = np.array([[f_px * scale, 0.0, size[0] / 2.0], [0.0, f_px * scale, size[1] / 2.0],

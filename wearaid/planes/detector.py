@@ -990,19 +990,21 @@ def snap_to_image_edges(labels: NDArray[np.uint8], image: NDArray[np.uint8],
     if reach <= 0:
         return labels
     grey = image.astype(np.float32)
-    args = (LABEL_HORIZONTAL, LABEL_VERTICAL, reach, cfg.edge_snap_min_edge, cfg.edge_snap_ratio,
-            max(1, round(cfg.edge_snap_min_run_px * labels.shape[1] / 320.0)))
-    # Along columns (a tread meeting its riser), blurred along rows, then along rows.
-    along_rows = uniform_filter1d(grey, cfg.edge_snap_blur_px, axis=1).T
-    edges = np.zeros_like(along_rows)
-    edges[:, 1:] = np.abs(np.diff(along_rows, axis=1))
-    labels = np.ascontiguousarray(_kernels.snap_class_edges(
-        np.ascontiguousarray(labels.T), edges, *args).T)
-    along_cols = uniform_filter1d(grey, cfg.edge_snap_blur_px, axis=0)
-    edges = np.zeros_like(along_cols)
-    edges[:, 1:] = np.abs(np.diff(along_cols, axis=1))
-    snapped: NDArray[np.uint8] = _kernels.snap_class_edges(labels, edges, *args)
-    return snapped
+    min_run = max(1, round(cfg.edge_snap_min_run_px * labels.shape[1] / 320.0))
+
+    def along_rows(lab: NDArray[np.uint8], img: NDArray[np.float32]) -> NDArray[np.uint8]:
+        # the change between row neighbours, after a blur across the rows (along a boundary
+        # that the row crosses)
+        blurred = uniform_filter1d(img, cfg.edge_snap_blur_px, axis=0)
+        edges = np.zeros_like(blurred)
+        edges[:, 1:] = np.abs(np.diff(blurred, axis=1))
+        snapped: NDArray[np.uint8] = _kernels.snap_class_edges(
+            np.ascontiguousarray(lab), np.ascontiguousarray(edges), LABEL_HORIZONTAL,
+            LABEL_VERTICAL, reach, cfg.edge_snap_min_edge, cfg.edge_snap_ratio, min_run)
+        return snapped
+
+    # Along columns first (a tread meeting its riser), then along rows.
+    return along_rows(np.ascontiguousarray(along_rows(labels.T, grey.T).T), grey)
 
 
 def _focal_from_points(points: NDArray[np.float32]) -> float:
