@@ -102,6 +102,10 @@ planes:
     plateau_enabled: true, plateau_min_tilt_deg: 10.0, plateau_upright_max_deg: 60.0,
     plateau_half_window_px: 3, plateau_tolerance: 0.3, plateau_min_rows: 3, plateau_context_px: 4,
     plateau_max_depth_m: 4.5, plateau_min_below_camera_m: 0.05}
+  flight_bands: {enabled: true, min_distance_m: 4.5, min_height_m: 0.04, min_rows_px: 12,
+    min_rise_m: 0.25, max_correlation: -0.8, strip_px: 16, margin_px: 10, min_edge: 8.0,
+    edge_share: 0.15, thin_ratio: 1.4, regular_ratio: 1.5, min_bands: 5, slope_deg: [12.0, 72.0],
+    max_upright_share: 0.8, min_width_px: 24}
   prior_pitch_deg: 30.0
 
 hazards:
@@ -135,6 +139,7 @@ hazards:
     count_min_distance_m: 1.5
     count_ground_m: 0.3
     stairs_min_correlation: 0.6
+    far_flight_min_share: 0.5
     edge_bin_m: 0.1
     obstacle_min_height_m: 0.15
     obstacle_noise_m: 0.012

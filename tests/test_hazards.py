@@ -159,13 +159,56 @@ def test_a_far_flight_cast_upright_is_stairs_and_a_wall_is_a_wall() -> None:
     # 3.3 s: a wall false alarm 3.5 m ahead before this rule).
     z = rng.uniform(3.5, 5.5, n)
     rise = 0.15 + (z - 3.5) * math.tan(math.radians(30.0)) + rng.normal(0.0, 0.03, n)
-    found = _obstacles(x, rise, z, none, upright, corridor, np.zeros(0, bool), [], rules)
+    off_flight = np.zeros(n, dtype=bool)
+    found = _obstacles(x, rise, z, none, upright, off_flight, corridor, np.zeros(0, bool), [],
+                       rules)
     assert [o.type for o in found] == [HazardType.STAIRS_UP]
     # A wall 4 m ahead, 1.5 m tall: upright, one distance.
     z = 4.0 + rng.normal(0.0, 0.03, n)
     rise = rng.uniform(0.1, 1.5, n)
-    found = _obstacles(x, rise, z, none, upright, corridor, np.zeros(0, bool), [], rules)
+    found = _obstacles(x, rise, z, none, upright, off_flight, corridor, np.zeros(0, bool), [],
+                       rules)
     assert [o.type for o in found] == [HazardType.WALL]
+
+
+def test_an_obstacle_inside_a_far_flight_read_from_the_image_is_that_flight() -> None:
+    from wearaid.hazards.rules import _obstacles
+    from wearaid.planes.detector import VERTICAL
+
+    rules = CONFIG.hazards.rules
+    rng = np.random.default_rng(11)
+    n = 6000
+    # The upper part of a flight 4.6-5.6 m ahead, 0.5 m of the corridor wide (too narrow and,
+    # as stereo smears it there, too steep for an unresolved flight: stairs_up_6, seed 1, four
+    # obstacle false alarms 4.9-5.5 m away), its risers labelled upright by the image's bands.
+    x = rng.uniform(-0.25, 0.25, n)
+    z = rng.uniform(4.6, 5.6, n)
+    rise = 0.3 + (z - 4.6) * math.tan(math.radians(60.0)) + rng.normal(0.0, 0.03, n)
+    # and its first steps, too low to be an obstacle there, from 4.4 m
+    z[:500] = rng.uniform(4.4, 4.6, 500)
+    rise[:500] = rng.uniform(0.0, 0.2, 500)
+    none = np.full(n, -1, dtype=np.int32)
+    upright = np.full(n, VERTICAL, dtype=np.uint8)
+    corridor = np.ones(n, dtype=bool)
+
+    def found(in_flight: NDArray[np.bool_]) -> list[Observation]:
+        return _obstacles(x, rise, z, none, upright, in_flight, corridor, np.zeros(0, bool),
+                          [], rules)
+
+    def kinds(in_flight: NDArray[np.bool_]) -> list[HazardType]:
+        return [o.type for o in found(in_flight)]
+
+    assert kinds(np.zeros(n, dtype=bool)) == [HazardType.OBSTACLE]
+    (flight,) = found(np.ones(n, dtype=bool))
+    assert flight.type == HazardType.STAIRS_UP
+    # placed where the bands begin in the corridor (one track with the flight's own), not at
+    # the obstacle-high part's nearest point
+    assert 4.4 <= flight.z_m < 4.45
+    # beyond a step up already seen (the flight's first steps, resolved), the rest of it
+    assert _obstacles(x, rise, z, none, upright, np.ones(n, dtype=bool), corridor,
+                      np.zeros(0, bool), [(3.6, 4.2, 0.45)], rules) == []
+    # a thing of which the bands cover less than the share stays an obstacle
+    assert kinds(rng.uniform(size=n) < rules.far_flight_min_share - 0.2) == [HazardType.OBSTACLE]
 
 
 def _raised_patch(half_width_m: float) -> list[Observation]:
@@ -223,7 +266,8 @@ def test_a_head_obstacle_needs_the_space_under_it_seen() -> None:
         label = np.where(rise > 0.1, LABEL_VERTICAL, LABEL_HORIZONTAL).astype(np.uint8)
         seg = np.where(rise > 0.1, -1, 0).astype(np.int32)
         corridor = np.abs(x) <= rules.corridor_half_width_m
-        obs = _obstacles(x, rise, z, seg, label, corridor, np.array([True]), [], rules)
+        obs = _obstacles(x, rise, z, seg, label, np.zeros(x.size, dtype=bool), corridor,
+                         np.array([True]), [], rules)
         return [o.type.value for o in obs]
 
     assert run([sign, ground]) == ["head_obstacle"]

@@ -91,6 +91,11 @@ class RuleConfig:
         0.6, help="an unresolved flight's height climbs with distance at least this steadily "
         "(correlation of height with distance)", min=0.0, max=1.0,
     )
+    far_flight_min_share: float = param(
+        0.5, help="an obstacle whose points lie at least this much in a far flight that the "
+        "planes stage read from the image's bands (planes.flight_bands) is that flight: "
+        "stairs up, uncounted (1: never)", min=0.0, max=1.0,
+    )
     edge_bin_m: float = param(0.1, help="lateral bins in which a step's edge is traced",
                               unit="m", min=0.02, max=0.5)
     obstacle_min_height_m: float = param(0.15, help="points at least this above the ground "

@@ -206,9 +206,12 @@ def detect_hazards(
     # their point counts then mean the same at any resolution.
     stride = max(1, round(points.shape[1] / cfg.reference_width_px))
     plane_ids, labels = model.plane_ids, model.labels
+    far_flight = (model.far_flight if model.far_flight is not None
+                  else np.zeros(labels.shape, dtype=bool))
     if stride > 1:
         points = points[::stride, ::stride]
         plane_ids, labels = plane_ids[::stride, ::stride], labels[::stride, ::stride]
+        far_flight = far_flight[::stride, ::stride]
     # The depth stage leaves x, y and z all NaN where a point is unknown.
     valid = np.isfinite(points[..., 2])
     # Body axes relative to the camera (y up), channel by channel over the image: no gather of
@@ -220,6 +223,7 @@ def detect_hazards(
     z = (R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz).astype(np.float64)
     seg = plane_ids[valid]
     label = labels[valid]
+    in_flight = far_flight[valid]
     corridor = (np.abs(x) <= cfg.corridor_half_width_m) & (z > 0) & (z <= cfg.max_range_m)
     planes = model.planes
     # Levels: horizontal segments; the ground must be walkable (a ramp at most), a step's tread
@@ -244,7 +248,7 @@ def detect_hazards(
                         if abs(-float(np.median(y[m])) - ground.camera_height_m)
                         <= cfg.step_max_m + 0.05]
     if not ground_cands:
-        return _obstacles_only(x, y, z, seg, label, corridor, level_ok, ground, cfg)
+        return _obstacles_only(x, y, z, seg, label, in_flight, corridor, level_ok, ground, cfg)
     # The walker stands on the walkable level with most points near the feet. A camera that
     # looks steeply down (or a wide one) sees the ground under and just behind the body origin
     # too: those points count (a foot on a stair's first step while the other is on the floor
@@ -354,8 +358,8 @@ def detect_hazards(
             observations.append(void)
 
     # ---- obstacles and head obstacles on a grid over the corridor
-    observations += _obstacles(x, y - ground_y, z, seg, label, corridor, level_ok, step_zones,
-                               cfg)
+    observations += _obstacles(x, y - ground_y, z, seg, label, in_flight, corridor, level_ok,
+                               step_zones, cfg)
     return observations, new_ground
 
 
@@ -389,13 +393,14 @@ def _count_complete(
 
 def _obstacles_only(
     x: NDArray[np.float64], y: NDArray[np.float64], z: NDArray[np.float64],
-    seg: NDArray[np.int32], label: NDArray[np.uint8], corridor: NDArray[np.bool_],
-    walkable: NDArray[np.bool_], ground: GroundState, cfg: RuleConfig,
+    seg: NDArray[np.int32], label: NDArray[np.uint8], in_flight: NDArray[np.bool_],
+    corridor: NDArray[np.bool_], walkable: NDArray[np.bool_], ground: GroundState,
+    cfg: RuleConfig,
 ) -> tuple[list[Observation], GroundState]:
     """No level the walker could be standing on is seen: obstacles from the tracked ground."""
     rise = y + ground.camera_height_m
-    return _obstacles(x, rise, z, seg, label, corridor, walkable, [], cfg), GroundState(
-        ground.camera_height_m, False)
+    found = _obstacles(x, rise, z, seg, label, in_flight, corridor, walkable, [], cfg)
+    return found, GroundState(ground.camera_height_m, False)
 
 
 def _small_step_evidence(
@@ -458,10 +463,12 @@ def _rises_like_stairs(
 
 def _obstacles(
     x: NDArray[np.float64], rise: NDArray[np.float64], z: NDArray[np.float64],
-    seg: NDArray[np.int32], label: NDArray[np.uint8], corridor: NDArray[np.bool_],
-    walkable: NDArray[np.bool_], step_zones: list[tuple[float, float, float]], cfg: RuleConfig,
+    seg: NDArray[np.int32], label: NDArray[np.uint8], in_flight: NDArray[np.bool_],
+    corridor: NDArray[np.bool_], walkable: NDArray[np.bool_],
+    step_zones: list[tuple[float, float, float]], cfg: RuleConfig,
 ) -> list[Observation]:
-    """Obstacles (below the cane band's top) and head obstacles (above it, free beneath)."""
+    """Obstacles (below the cane band's top) and head obstacles (above it, free beneath);
+    ``in_flight`` marks the points of a far flight read from the image's bands."""
     on_walkable = (seg >= 0) & walkable[np.maximum(seg, 0)] if len(walkable) else np.zeros(
         len(seg), bool)
     # Stereo noise lifts far points off the ground: the threshold grows with depth squared.
@@ -508,13 +515,23 @@ def _obstacles(
         conf = float(np.clip(members.sum() / 400.0, 0.2, 1.0))
         kind = (HazardType.WALL if width >= cfg.wall_min_width_m and top >= cfg.wall_min_height_m
                 and vertical > 0.5 else HazardType.OBSTACLE)
+        at_x, at_z = float(x[members][i]), float(z[members][i])
         if _rises_like_stairs(x[members], rise[members], z[members], cfg):
             # Too far for the treads to be told apart as levels: a surface climbing away
             # across the corridor (upright where the planes' model cast a flight's risers, no
             # wall for that). Stairs (or a steep slope) ahead; the count comes when they resolve.
             kind = HazardType.STAIRS_UP
-        out.append(Observation(kind, float(x[members][i]), float(z[members][i]), top, width,
-                               conf))
+        elif np.mean(in_flight[members]) >= cfg.far_flight_min_share:
+            # The upper part of a flight whose steps the image's bands gave (its lower steps
+            # are too low for an obstacle): the flight, where its bands begin in the corridor;
+            # beyond a step up already seen, the rest of that flight.
+            banded = np.flatnonzero(in_flight & corridor)
+            j = banded[np.argmin(np.hypot(x[banded], z[banded]))]
+            at_x, at_z = float(x[j]), float(z[j])
+            if any(z_from <= at_z for z_from, _, _ in step_zones):
+                continue
+            kind = HazardType.STAIRS_UP
+        out.append(Observation(kind, at_x, at_z, top, width, conf))
 
     hanging = (grid_head >= cfg.min_cell_points) & (grid_under < cfg.min_cell_points)
     # A hanging cell next to an obstacle's cells is that obstacle's upper part (a pole).

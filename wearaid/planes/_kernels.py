@@ -1015,3 +1015,211 @@ def cast_flight(
             cls[i] = best_c
             on[i] = r <= min(tol_max, tol_at_1m * depth[i] * depth[i])
     return on, cls, res
+
+
+@_jit
+def far_flight_bands(
+    pts: NDArray[np.float32], up: NDArray[np.float64], camera_height_m: float,
+    grey: NDArray[np.float32], labels: NDArray[np.uint8], flight: NDArray[np.bool_],
+    strip: int, step: int, margin: int, min_distance: float,
+    min_height: float, min_rows: int, min_rise: float, max_correlation: float,
+    min_edge: float, edge_share: float, thin_ratio: float, regular_ratio: float,
+    min_bands: int, min_slope_deg: float, max_slope_deg: float, max_upright_share: float,
+    min_blocks: int, level: int, upright: int,
+) -> int:
+    """Label a far flight's treads and risers from the image's bands (flight_bands.py says why).
+
+    The image is cut into blocks of ``step`` columns, each judged on the ``strip`` columns
+    centred on it: per row, the median height above the ground (``up``, the camera
+    ``camera_height_m`` above it) and horizontal distance of its points (camera frame, NaN
+    unknown), and the mean grey level. A block whose rows at least ``min_distance`` away and
+    ``min_height`` above the ground number ``min_rows``, rise by ``min_rise`` from their lowest
+    to their highest and climb up the image (the correlation of height with row at most
+    ``max_correlation``) is searched for band edges within ``margin`` rows of them: local
+    maxima of the grey change between rows of at least ``min_edge`` and ``edge_share`` of the
+    strongest change there. The longest run of at
+    least ``min_bands`` consecutive bands that alternate thin and thick (a thin band
+    ``thin_ratio`` times thinner than each neighbour, each thick band within ``regular_ratio``
+    of the thick band before it) whose points climb at ``min_slope_deg``-``max_slope_deg`` and
+    which the model labelled ``upright`` in at most ``max_upright_share`` of its classed pixels
+    is the flight: thin bands are treads (``level``), thick ones risers (``upright``). Only
+    pixels already labelled ``level`` or ``upright`` change, and only in runs of at least
+    ``min_blocks`` adjacent blocks that found a flight. Changes ``labels`` in place and marks
+    the runs' pixels in ``flight``; returns the pixels changed.
+    """
+    n_rows, width = labels.shape
+    original = labels.copy()
+    n_blocks = (width + step - 1) // step
+    fired = np.zeros(n_blocks, dtype=np.bool_)
+    buf = np.empty(strip)
+    h_row = np.empty(n_rows)
+    d_row = np.empty(n_rows)
+    profile = np.empty(n_rows)
+    edges = np.empty(n_rows, dtype=np.int64)
+    height = np.full((n_rows, width), np.nan, dtype=np.float32)
+    dist = np.full((n_rows, width), np.nan, dtype=np.float32)
+    for r in range(n_rows):
+        for c in range(width):
+            px, py, pz = pts[r, c, 0], pts[r, c, 1], pts[r, c, 2]
+            if math.isfinite(pz):
+                along = up[0] * px + up[1] * py + up[2] * pz
+                height[r, c] = along + camera_height_m
+                dist[r, c] = math.sqrt(max(px * px + py * py + pz * pz - along * along, 0.0))
+    for c0 in range(0, width, step):
+        c1 = min(width, c0 + step)
+        w_lo = max(0, c0 + step // 2 - strip // 2)
+        w_hi = min(width, w_lo + strip)
+        r_top, r_bottom, n_far = n_rows, -1, 0
+        for r in range(n_rows):
+            # the medians of the row's finite distances and (if far) heights, by insertion sort
+            h_row[r] = math.nan
+            for which in range(2):
+                k = 0
+                for c in range(w_lo, w_hi):
+                    v = dist[r, c] if which == 0 else height[r, c]
+                    if math.isfinite(v):
+                        j = k
+                        while j > 0 and buf[j - 1] > v:
+                            buf[j] = buf[j - 1]
+                            j -= 1
+                        buf[j] = v
+                        k += 1
+                med = math.nan if k == 0 else 0.5 * (buf[(k - 1) // 2] + buf[k // 2])
+                if which == 0:
+                    d_row[r] = med
+                    if not med >= min_distance:
+                        break
+                else:
+                    h_row[r] = med
+            s = 0.0
+            for c in range(w_lo, w_hi):
+                s += grey[r, c]
+            profile[r] = s / (w_hi - w_lo)
+            if d_row[r] >= min_distance and h_row[r] > min_height:
+                n_far += 1
+                r_top = min(r_top, r)
+                r_bottom = max(r_bottom, r)
+        if n_far < min_rows:
+            continue
+        # Rising: the highest rows' height over the lowest's, and height against row.
+        n = sr = sh = srr = shh = srh = 0.0
+        for r in range(r_top, r_bottom + 1):
+            if math.isfinite(h_row[r]):
+                n += 1.0
+                sr += r
+                sh += h_row[r]
+                srr += r * r
+                shh += h_row[r] * h_row[r]
+                srh += r * h_row[r]
+        var_r, var_h = n * srr - sr * sr, n * shh - sh * sh
+        if n < min_rows or var_r <= 0.0 or var_h <= 0.0:
+            continue
+        if (n * srh - sr * sh) / math.sqrt(var_r * var_h) > max_correlation:
+            continue
+        k = 0
+        for r in range(r_top, r_bottom + 1):
+            if math.isfinite(h_row[r]) and k < 4:
+                buf[k] = h_row[r]
+                k += 1
+        top = np.median(buf[:k])
+        k = 0
+        for r in range(r_bottom, r_top - 1, -1):
+            if math.isfinite(h_row[r]) and k < 4:
+                buf[k] = h_row[r]
+                k += 1
+        if top - np.median(buf[:k]) < min_rise:
+            continue
+        # Band edges: rows i where the change from row i to i + 1 is a local maximum, at
+        # least min_edge and edge_share of the strongest change searched.
+        i_lo, i_hi = max(1, r_top - margin), min(n_rows - 2, r_bottom + margin)
+        strongest = 0.0
+        for i in range(i_lo, i_hi + 1):
+            strongest = max(strongest, abs(profile[i + 1] - profile[i]))
+        threshold = max(min_edge, edge_share * strongest)
+        n_edges = 0
+        for i in range(i_lo, i_hi + 1):
+            g = abs(profile[i + 1] - profile[i])
+            if (g >= threshold and g >= abs(profile[i] - profile[i - 1])
+                    and g > abs(profile[i + 2] - profile[i + 1])):
+                edges[n_edges] = i
+                n_edges += 1
+        n_bands = n_edges - 1
+        if n_bands < min_bands:
+            continue
+        # The longest alternating run: band j spans rows edges[j] + 1 .. edges[j + 1].
+        best_start, best_len, best_thin_first = -1, 0, False
+        for start in range(n_bands):
+            for thin_first in (True, False):
+                j = start
+                while j < n_bands:
+                    w_j = edges[j + 1] - edges[j]
+                    thin = ((j - start) % 2 == 0) == thin_first
+                    if thin:
+                        if j > start and w_j * thin_ratio > edges[j] - edges[j - 1]:
+                            break
+                        if j + 1 < n_bands and w_j * thin_ratio > edges[j + 2] - edges[j + 1]:
+                            break
+                    elif j - 2 >= start:
+                        w_prev = edges[j - 1] - edges[j - 2]
+                        if w_j > regular_ratio * w_prev or w_prev > regular_ratio * w_j:
+                            break
+                    j += 1
+                if j - start > best_len:
+                    best_start, best_len, best_thin_first = start, j - start, thin_first
+        if best_len < min_bands:
+            continue
+        ra, rb = edges[best_start] + 1, edges[best_start + best_len]
+        # The run's climb: horizontal distance against height (the distance is the noisy one),
+        # over its rows above the ground (the ground at a wall's foot would lend it a slope).
+        n = sh = sd = shh = shd = 0.0
+        for r in range(ra, rb + 1):
+            if h_row[r] > min_height and math.isfinite(d_row[r]):
+                n += 1.0
+                sh += h_row[r]
+                sd += d_row[r]
+                shh += h_row[r] * h_row[r]
+                shd += h_row[r] * d_row[r]
+        den = n * shh - sh * sh
+        if n < min_rows // 2 or den <= 0.0:
+            continue
+        run_per_rise = (n * shd - sh * sd) / den
+        slope_deg = math.degrees(math.atan2(1.0, run_per_rise))
+        if not min_slope_deg <= slope_deg <= max_slope_deg:
+            continue
+        n_classed = n_upright = 0
+        for r in range(ra, rb + 1):
+            for c in range(w_lo, w_hi):
+                if labels[r, c] == level or labels[r, c] == upright:
+                    n_classed += 1
+                    if labels[r, c] == upright:
+                        n_upright += 1
+        if n_classed == 0 or n_upright > max_upright_share * n_classed:
+            continue
+        for j in range(best_start, best_start + best_len):
+            cls = level if ((j - best_start) % 2 == 0) == best_thin_first else upright
+            for r in range(edges[j] + 1, edges[j + 1] + 1):
+                for c in range(c0, c1):
+                    flight[r, c] = True
+                    if labels[r, c] == level or labels[r, c] == upright:
+                        labels[r, c] = cls
+        fired[c0 // step] = True
+    # A flight is wide: blocks that found one with fewer than min_blocks side by side (a pole
+    # against a textured background) are undone.
+    changed = 0
+    b = 0
+    while b < n_blocks:
+        if not fired[b]:
+            b += 1
+            continue
+        b_end = b
+        while b_end < n_blocks and fired[b_end]:
+            b_end += 1
+        for c in range(b * step, min(width, b_end * step)):
+            for r in range(n_rows):
+                if b_end - b < min_blocks:
+                    labels[r, c] = original[r, c]
+                    flight[r, c] = False
+                elif labels[r, c] != original[r, c]:
+                    changed += 1
+        b = b_end
+    return changed

@@ -284,6 +284,63 @@ class RiserConfig:
 
 
 @dataclass(frozen=True)
+class FlightBandsConfig:
+    """A far flight's treads and risers from the image's bands (wearaid/planes/flight_bands.py)."""
+
+    enabled: bool = param(True, help="with the image, label a far flight's treads and risers "
+                          "from the thin and thick bands between its edges")
+    min_distance_m: float = param(
+        4.5, help="rows nearer than this (horizontally) are left to the planar model; beyond "
+        "it a flight's tread is the thinner of its two bands in the image", unit="m", min=0.0,
+        max=50.0)
+    min_height_m: float = param(0.04, help="rows less than this above the ground are no "
+                                "flight's", unit="m", min=0.0, max=2.0)
+    min_rows_px: int = param(12, help="far rows above the ground (at 320 px width) a strip "
+                             "needs", unit="px", min=2, max=1000)
+    min_rise_m: float = param(0.25, help="the strip's highest far rows stand this much above "
+                              "its lowest (a flight of at least two steps)", unit="m", min=0.0,
+                              max=5.0)
+    max_correlation: float = param(
+        -0.8, help="the correlation of the rows' heights with their image row at most (the "
+        "surface climbs up the image)", min=-1.0, max=1.0)
+    strip_px: int = param(16, help="columns (at 320 px width) a decision pools; each decides "
+                          "its middle half", unit="px", min=2, max=320)
+    margin_px: int = param(10, help="rows (at 320 px width) beyond the far rows searched for "
+                           "edges (the lowest riser stands on the ground)", unit="px", min=0,
+                           max=100)
+    min_edge: float = param(8.0, help="a band edge: a change of the strip's mean grey level "
+                            "between two rows of at least this, a local maximum",
+                            unit="grey levels", min=0.0, max=255.0)
+    edge_share: float = param(
+        0.15, help="... and at least this share of the strongest change among the rows "
+        "searched (a texture's ripple inside a riser is no step's edge)", min=0.0, max=1.0)
+    thin_ratio: float = param(1.4, help="a tread's band is this many times thinner than each "
+                              "riser's beside it", min=1.0, max=10.0)
+    regular_ratio: float = param(1.5, help="each riser's band within this factor of the one "
+                                 "below it", min=1.0, max=10.0)
+    min_bands: int = param(5, help="bands (treads and risers) in the run, at least", min=2,
+                           max=100)
+    slope_deg: tuple[float, float] = param(
+        (12.0, 72.0), help="the run's points climb at this pitch (a ramp rises at most 5 deg, "
+        "a wall is upright; stereo steepens a far flight's 25-35 deg)", unit="deg", min=0.0,
+        max=90.0)
+    min_width_px: int = param(
+        24, help="columns (at 320 px width) of adjacent strips that must each find a flight "
+        "(a pole against a textured background is one strip; a flight 0.8 m wide spans 40 px "
+        "5 m away)", unit="px", min=1, max=320)
+    max_upright_share: float = param(
+        0.8, help="the run is no flight where the model already labels more than this share "
+        "of its pixels upright (a wall's brick courses)", min=0.0, max=1.0)
+
+    def __post_init__(self) -> None:
+        if not self.slope_deg[0] < self.slope_deg[1]:
+            raise ValueError(
+                "slope_deg: expected [smallest, largest] with smallest < largest, got "
+                f"{list(self.slope_deg)!r}"
+            )
+
+
+@dataclass(frozen=True)
 class PlanesConfig:
     """The planar step detector."""
 
@@ -293,6 +350,8 @@ class PlanesConfig:
     tensor_voting: TensorVotingConfig = param(factory=TensorVotingConfig, help="tensor voting")
     clustering: ClusterConfig = param(factory=ClusterConfig, help="Hough clustering")
     risers: RiserConfig = param(factory=RiserConfig, help="risers rendered between levels")
+    flight_bands: FlightBandsConfig = param(factory=FlightBandsConfig,
+                                            help="a far flight's steps from the image's bands")
     prior_pitch_deg: float = param(30.0, help="eyepiece pitch assumed when there is no IMU, "
                                    "before the up vector is estimated from the data",
                                    unit="deg", min=-10.0, max=90.0)

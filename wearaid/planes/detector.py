@@ -30,6 +30,7 @@ from wearaid.errors import DataError
 from wearaid.planes import _kernels
 from wearaid.planes.arrays import gather, median, percentiles
 from wearaid.planes.config import ClusterConfig, PlanesConfig
+from wearaid.planes.flight_bands import label_far_flight_bands
 from wearaid.planes.geometry import body_rotation, to_body, unit, up_from_pitch, valid_points
 from wearaid.planes.risers import plateau_risers, render_risers
 from wearaid.planes.tensor_voting import tensor_vote
@@ -92,6 +93,8 @@ class PlanarModel:
     ground_id : id of the ground plane, or -1
     body_rotation : (3, 3) float64, rows = body axes in the camera frame
     timings_ms : normals, tensor_voting, clustering
+    far_flight : (H, W) bool, the pixels whose classes a far flight's bands in the image gave
+        (``planes.flight_bands``); None where no image was given
     """
 
     planes: list[Plane]
@@ -103,6 +106,7 @@ class PlanarModel:
     ground_id: int
     body_rotation: NDArray[np.float64]
     timings_ms: dict[str, float] = field(default_factory=dict)
+    far_flight: NDArray[np.bool_] | None = None
 
     def mask(self, plane_id: int) -> NDArray[np.bool_]:
         """(H, W) bool inlier mask of one plane."""
@@ -948,6 +952,10 @@ def detect_planes(
                                ref_height, config.risers)
         fy = float(K[1, 1]) if K is not None else fx
         labels = plateau_risers(points, seg_img, planes, labels, rotation, fy, config.risers)
+    far_flight = None
+    if image is not None and planes:
+        labels, far_flight = label_far_flight_bands(points, labels, image, up_vec, cam_height,
+                                                    config.flight_bands)
     # ---- a point with no class at all takes its nearest classed neighbour's (the surfaces
     # are piecewise smooth in the image; left unassigned it is wrong whatever it is)
     fill_r = round(cfg.fill_unassigned_px * points.shape[1] / 320.0)
@@ -970,6 +978,7 @@ def detect_planes(
             "tensor_voting": (t2 - t1) * 1e3,
             "clustering": (t3 - t2) * 1e3,
         },
+        far_flight=far_flight,
     )
 
 

@@ -1,0 +1,152 @@
+"""A far flight's treads and risers from the image's bands (wearaid/planes/flight_bands.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scenes import stepped_cloud
+from scipy.ndimage import uniform_filter1d
+
+from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
+from wearaid.config import load_config
+from wearaid.errors import DataError
+from wearaid.planes.config import FlightBandsConfig
+from wearaid.planes.flight_bands import label_far_flight_bands
+
+CFG = load_config(None).planes.flight_bands
+CAMERA_HEIGHT_M = 1.65
+
+
+def _smeared(points: NDArray[np.float32], rows: int = 9) -> NDArray[np.float32]:
+    """The cloud with each column's inverse depth averaged over ``rows`` rows, as a matching
+    window that straddles several treads and risers returns it: one slope, no steps."""
+    z = points[..., 2].astype(np.float64)
+    ok = np.isfinite(z)
+    w = np.where(ok, 1.0 / np.where(ok, z, 1.0), 0.0)
+    num = uniform_filter1d(w, rows, axis=0, mode="nearest")
+    den = uniform_filter1d(ok.astype(np.float64), rows, axis=0, mode="nearest")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z_new = den / num
+    out = points * (z_new / np.where(ok, z, 1.0))[..., None]
+    out[~ok] = np.nan
+    return out.astype(np.float32)
+
+
+def _image(points: NDArray[np.float32], truth: NDArray[np.uint8], up: NDArray[np.float64],
+           tread: float, riser: float, ground: float = 130.0, seed: int = 0) -> (
+        NDArray[np.uint8]):
+    """Shade the surfaces (tread, riser and ground grey levels) over a smooth random texture."""
+    height = points @ up.astype(np.float32) + np.float32(CAMERA_HEIGHT_M)
+    grey = np.full(truth.shape, 200.0)  # beyond range: sky
+    grey[truth == LABEL_HORIZONTAL] = tread
+    grey[(truth == LABEL_HORIZONTAL) & (height < 0.02)] = ground
+    grey[truth == LABEL_VERTICAL] = riser
+    texture = uniform_filter1d(np.random.default_rng(seed).normal(0.0, 12.0, truth.shape), 3,
+                               axis=1)
+    return np.clip(grey + texture, 0, 255).astype(np.uint8)
+
+
+def _far_flight(tread: float = 175.0, riser: float = 95.0, start_m: float = 5.0,
+                seed: int = 0) -> tuple[NDArray[np.float32], NDArray[np.uint8],
+                                        NDArray[np.float64], NDArray[np.uint8]]:
+    """Six 15 cm steps on 33 cm treads from ``start_m`` on: the smeared cloud, the truth, up
+    and the image."""
+    edges = [start_m + 0.33 * k for k in range(6)]
+    heights = [0.15 * (k + 1) for k in range(6)]
+    points, truth, up, _ = stepped_cloud(edges, heights, camera_height_m=CAMERA_HEIGHT_M,
+                                         noise_at_1m=0.002, max_range_m=7.5, seed=seed)
+    image = _image(points, truth, up, tread, riser, seed=seed)
+    return _smeared(points), truth, up, image
+
+
+def _read_level(truth: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """What the planar model makes of the smeared flight: one level surface."""
+    return np.where(truth > 0, np.uint8(LABEL_HORIZONTAL), np.uint8(0))
+
+
+def _flight_accuracy(labels: NDArray[np.uint8], truth: NDArray[np.uint8],
+                     points: NDArray[np.float32], up: NDArray[np.float64]) -> float:
+    height = points @ up.astype(np.float32) + np.float32(CAMERA_HEIGHT_M)
+    # the flight's pixels: its risers, and the treads above the ground
+    flight = (truth == LABEL_VERTICAL) | ((truth == LABEL_HORIZONTAL) & (height > 0.1))
+    return float(np.mean(labels[flight] == truth[flight]))
+
+
+@pytest.mark.parametrize(("tread", "riser"), [(175.0, 95.0), (95.0, 175.0)])
+def test_a_far_flights_treads_and_risers_come_from_the_images_bands(tread: float,
+                                                                     riser: float) -> None:
+    # Lit from above (treads brighter) or from the front (risers brighter): the rule reads
+    # the bands' thickness, which perspective sets, not their shading.
+    points, truth, up, image = _far_flight(tread, riser)
+    before = _read_level(truth)
+    out, flight = label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M, CFG)
+    acc_before = _flight_accuracy(before, truth, points, up)
+    acc_after = _flight_accuracy(out, truth, points, up)
+    assert acc_before < 0.45  # the treads alone
+    assert acc_after > 0.85
+    # the ground before the flight keeps its class and is not marked
+    height = points @ up.astype(np.float32) + np.float32(CAMERA_HEIGHT_M)
+    ground = (truth == LABEL_HORIZONTAL) & (height < 0.02) & (points[..., 2] < 4.8)
+    assert np.all(out[ground] == LABEL_HORIZONTAL)
+    assert not flight[ground].any()
+    steps = (truth == LABEL_VERTICAL) | ((truth == LABEL_HORIZONTAL) & (height > 0.1))
+    assert np.mean(flight[steps]) > 0.85
+    np.testing.assert_array_equal(before, _read_level(truth))  # the input is not changed
+
+
+def test_a_near_flight_is_left_to_the_planar_model() -> None:
+    # 2.5 m away the cloud resolves the steps (the rendered risers' business), and a tread
+    # seen from head height may be the thicker band.
+    points, truth, up, image = _far_flight(start_m=2.5)
+    before = _read_level(truth)
+    out, _ = label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M, CFG)
+    far = points[..., 2] >= CFG.min_distance_m
+    np.testing.assert_array_equal(out[~far], before[~far])
+
+
+def test_bands_on_level_ground_are_no_flight() -> None:
+    # A zebra crossing 4.5-7 m ahead: 50 cm stripes on a level road (the heights do not rise).
+    points, truth, up, _ = stepped_cloud([], [], camera_height_m=CAMERA_HEIGHT_M,
+                                         max_range_m=7.5)
+    stripe = np.floor(np.nan_to_num(points[..., 2]) / 0.5).astype(np.int64) % 2 == 0
+    image = np.where(stripe, 210, 60).astype(np.uint8)
+    labels = _read_level(truth)
+    out, flight = label_far_flight_bands(points, labels, image, up, CAMERA_HEIGHT_M, CFG)
+    np.testing.assert_array_equal(out, labels)
+    assert not flight.any()
+
+
+@pytest.mark.parametrize("model_reads", [LABEL_VERTICAL, LABEL_HORIZONTAL])
+def test_a_brick_walls_courses_are_no_flight(model_reads: int) -> None:
+    # A wall 5 m ahead, 2.5 m tall, with a mortar line every 7.5 cm (thin dark bands between
+    # thick bright ones, as a far flight's): its points do not climb away from the walker,
+    # and a model that reads it upright keeps it so.
+    points, truth, up, _ = stepped_cloud([5.0], [2.5], camera_height_m=CAMERA_HEIGHT_M,
+                                         max_range_m=7.5)
+    height = points @ up.astype(np.float32) + np.float32(CAMERA_HEIGHT_M)
+    mortar = np.mod(height, 0.075) < 0.015
+    image = np.where(mortar, 70, 170).astype(np.uint8)
+    labels = np.where(truth == LABEL_VERTICAL, np.uint8(model_reads), truth)
+    out, flight = label_far_flight_bands(points, labels, image, up, CAMERA_HEIGHT_M, CFG)
+    np.testing.assert_array_equal(out, labels)
+    assert not flight.any()
+
+
+def test_the_rule_can_be_switched_off_and_checks_the_image() -> None:
+    points, truth, up, image = _far_flight()
+    before = _read_level(truth)
+    off = dataclasses.replace(CFG, enabled=False)
+    for out, flight in (label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M, off),
+                        label_far_flight_bands(points, before, image, up, float("nan"), CFG)):
+        np.testing.assert_array_equal(out, before)
+        assert not flight.any()
+    with pytest.raises(DataError, match="image"):
+        label_far_flight_bands(points, before, image[:, :100], up, CAMERA_HEIGHT_M, CFG)
+
+
+def test_slope_bounds_must_be_ordered() -> None:
+    with pytest.raises(ValueError, match=r"slope_deg.*\[72.0, 12.0\]"):
+        FlightBandsConfig(slope_deg=(72.0, 12.0))
