@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 from scenes import stepped_cloud
-from scipy.ndimage import uniform_filter1d
+from scipy.ndimage import binary_erosion, uniform_filter1d
 
 from wearaid.capture.base import LABEL_HORIZONTAL, LABEL_VERTICAL
 from wearaid.config import load_config
@@ -150,3 +150,27 @@ def test_the_rule_can_be_switched_off_and_checks_the_image() -> None:
 def test_slope_bounds_must_be_ordered() -> None:
     with pytest.raises(ValueError, match=r"slope_deg.*\[72.0, 12.0\]"):
         FlightBandsConfig(slope_deg=(72.0, 12.0))
+
+
+def test_the_overlay_outlines_the_far_flight() -> None:
+    from wearaid.evaluate.planes import _FLIGHT_OUTLINE, class_panel, colour_labels
+    from wearaid.planes.detector import PlanarModel
+    from wearaid.planes.geometry import body_rotation
+
+    points, truth, up, image = _far_flight()
+    labels, flight = label_far_flight_bands(points, _read_level(truth), image, up,
+                                            CAMERA_HEIGHT_M, CFG)
+    valid = np.isfinite(points).all(axis=2)
+
+    def panel(far_flight: NDArray[np.bool_] | None) -> NDArray[np.uint8]:
+        model = PlanarModel([], np.full(labels.shape, -1, dtype=np.int32), labels, up, "imu",
+                            CAMERA_HEIGHT_M, -1, body_rotation(up), far_flight=far_flight)
+        return class_panel(model, valid)
+
+    np.testing.assert_array_equal(panel(None), colour_labels(labels, valid))
+    white = np.all(panel(flight) == _FLIGHT_OUTLINE, axis=2)
+    # the outline runs along the flight's edge, not through it
+    inner = binary_erosion(flight, structure=np.ones((3, 3), dtype=bool))
+    assert white.sum() > 100 and inner.sum() > 2 * white.sum()
+    assert np.all(flight[white])
+    assert not (white & inner).any()

@@ -235,6 +235,21 @@ def error_image(base: NDArray[np.uint8], frame: EvalFrame, labels: NDArray[np.ui
     return out
 
 
+#: Colour (BGR) of the outline of a far flight that the image's bands gave (planes stage 9).
+_FLIGHT_OUTLINE = (255, 255, 255)
+
+
+def class_panel(model: PlanarModel, valid: NDArray[np.bool_]) -> NDArray[np.uint8]:
+    """A method's classes (:func:`colour_labels`), with the far flight it read from the
+    image's bands (``model.far_flight``) outlined in white."""
+    img = colour_labels(model.labels, valid)
+    if model.far_flight is not None and model.far_flight.any():
+        contours, _ = cv2.findContours(model.far_flight.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                       cv2.CHAIN_APPROX_NONE)
+        cv2.drawContours(img, contours, -1, _FLIGHT_OUTLINE, 1)
+    return img
+
+
 def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel],
                 scores: dict[str, float]) -> None:
     """Write the paper's figure: input, ground truth, ransac, tensor voting, side by side; and
@@ -251,12 +266,13 @@ def overlay_png(path: Path, frame: EvalFrame, models: dict[str, PlanarModel],
     panels: list[tuple[str, NDArray[np.uint8] | None]] = [
         ("input", base), ("ground truth", colour_labels(frame.labels))]
     legend = np.zeros_like(base)
-    for i, (kind, colour) in enumerate(_ERROR_COLOURS.items()):
+    keys = [*_ERROR_COLOURS.items(), ("outlined: a far flight from the image", _FLIGHT_OUTLINE)]
+    for i, (kind, colour) in enumerate(keys):
         cv2.putText(legend, kind, (4, 20 + 20 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
                     cv2.LINE_AA)
     errors: list[tuple[str, NDArray[np.uint8] | None]] = [("errors", legend), ("", None)]
     for method, model in models.items():
-        panels.append((method, colour_labels(model.labels, valid)))
+        panels.append((method, class_panel(model, valid)))
         errors.append((f"{method}: {scores[method]:.3f} wrong",
                        error_image(base, frame, model.labels)))
     height, width = base.shape[:2]
