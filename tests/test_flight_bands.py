@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+from typing import Any
 
+import cv2
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -95,6 +98,40 @@ def test_a_far_flights_treads_and_risers_come_from_the_images_bands(tread: float
     steps = (truth == LABEL_VERTICAL) | ((truth == LABEL_HORIZONTAL) & (height > 0.1))
     assert np.mean(flight[steps]) > 0.85
     np.testing.assert_array_equal(before, _read_level(truth))  # the input is not changed
+
+
+def _rolled(points: NDArray[np.float32], truth: NDArray[np.uint8], up: NDArray[np.float64],
+            image: NDArray[np.uint8], roll_deg: float) -> tuple[
+        NDArray[np.float32], NDArray[np.uint8], NDArray[np.float64], NDArray[np.uint8]]:
+    """The same view from a camera rolled by ``roll_deg`` about its optical axis (nearest
+    pixels: a rotated grid of the cloud, its points turned with it)."""
+    height, width = truth.shape
+    turn = cv2.getRotationMatrix2D(((width - 1) / 2, (height - 1) / 2), roll_deg, 1.0)
+
+    def warp(a: NDArray[Any], interpolation: int) -> NDArray[Any]:
+        return np.asarray(cv2.warpAffine(a, turn, (width, height), flags=interpolation,
+                                         borderMode=cv2.BORDER_CONSTANT, borderValue=0))
+
+    known = warp(np.isfinite(points[..., 2]).astype(np.uint8), cv2.INTER_NEAREST) > 0
+    pts = np.stack([warp(np.nan_to_num(points[..., k]).astype(np.float32), cv2.INTER_NEAREST)
+                    for k in range(3)], axis=-1)
+    a = math.radians(roll_deg)
+    rot = np.array([[math.cos(a), math.sin(a), 0.0], [-math.sin(a), math.cos(a), 0.0],
+                    [0.0, 0.0, 1.0]])
+    pts = (pts @ rot.T).astype(np.float32)
+    pts[~known] = np.nan
+    return pts, warp(truth, cv2.INTER_NEAREST), rot @ up, warp(image, cv2.INTER_LINEAR)
+
+
+def test_a_rolled_heads_flight_is_read_along_the_horizon() -> None:
+    # A head rolled 10 degrees tilts every edge by 2.8 rows over a 16 column strip, more than
+    # a far tread's height: the strip's rows follow the horizon (without that, 0.81-0.83 of the
+    # flight right on these seeds; with it 0.92).
+    for seed in range(3):
+        points, truth, up, image = _rolled(*_far_flight(seed=seed), roll_deg=10.0)
+        out, _ = label_far_flight_bands(points, _read_level(truth), image, up,
+                                        CAMERA_HEIGHT_M, CFG)
+        assert _flight_accuracy(out, truth, points, up) > 0.88
 
 
 def test_a_near_flight_is_left_to_the_planar_model() -> None:

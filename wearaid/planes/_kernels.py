@@ -1025,14 +1025,16 @@ def far_flight_bands(
     min_height: float, min_rows: int, min_rise: float, max_correlation: float,
     min_edge: float, edge_share: float, thin_ratio: float, regular_ratio: float,
     min_bands: int, min_slope_deg: float, max_slope_deg: float, max_upright_share: float,
-    min_blocks: int, level: int, upright: int,
+    min_blocks: int, row_slope: float, level: int, upright: int,
 ) -> int:
     """Label a far flight's treads and risers from the image's bands (flight_bands.py says why).
 
     The image is cut into blocks of ``step`` columns, each judged on the ``strip`` columns
     centred on it: per row, the median height above the ground (``up``, the camera
     ``camera_height_m`` above it) and horizontal distance of its points (camera frame, NaN
-    unknown), and the mean grey level. A block whose rows at least ``min_distance`` away and
+    unknown), and the mean grey level, each row followed across the strip at ``row_slope``
+    rows per column (the horizon's slope in the image: a rolled head tilts every step's
+    edges alike). A block whose rows at least ``min_distance`` away and
     ``min_height`` above the ground number ``min_rows``, rise by ``min_rise`` from their lowest
     to their highest and climb up the image (the correlation of height with row at most
     ``max_correlation``) is searched for band edges within ``margin`` rows of them: local
@@ -1065,10 +1067,13 @@ def far_flight_bands(
                 along = up[0] * px + up[1] * py + up[2] * pz
                 height[r, c] = along + camera_height_m
                 dist[r, c] = math.sqrt(max(px * px + py * py + pz * pz - along * along, 0.0))
+    shift = np.zeros(width, dtype=np.int64)
     for c0 in range(0, width, step):
         c1 = min(width, c0 + step)
         w_lo = max(0, c0 + step // 2 - strip // 2)
         w_hi = min(width, w_lo + strip)
+        for c in range(w_lo, w_hi):  # row r of the strip is row r + shift[c] of column c
+            shift[c] = round((c - (c0 + 0.5 * step)) * row_slope)
         r_top, r_bottom, n_far = n_rows, -1, 0
         for r in range(n_rows):
             # the medians of the row's finite distances and (if far) heights, by insertion sort
@@ -1076,7 +1081,10 @@ def far_flight_bands(
             for which in range(2):
                 k = 0
                 for c in range(w_lo, w_hi):
-                    v = dist[r, c] if which == 0 else height[r, c]
+                    rc = r + shift[c]
+                    if rc < 0 or rc >= n_rows:
+                        continue
+                    v = dist[rc, c] if which == 0 else height[rc, c]
                     if math.isfinite(v):
                         j = k
                         while j > 0 and buf[j - 1] > v:
@@ -1092,9 +1100,13 @@ def far_flight_bands(
                 else:
                     h_row[r] = med
             s = 0.0
+            n_grey = 0
             for c in range(w_lo, w_hi):
-                s += grey[r, c]
-            profile[r] = s / (w_hi - w_lo)
+                rc = r + shift[c]
+                if 0 <= rc < n_rows:
+                    s += grey[rc, c]
+                    n_grey += 1
+            profile[r] = s / max(n_grey, 1)
             if d_row[r] >= min_distance and h_row[r] > min_height:
                 n_far += 1
                 r_top = min(r_top, r)
@@ -1189,9 +1201,10 @@ def far_flight_bands(
         n_classed = n_upright = 0
         for r in range(ra, rb + 1):
             for c in range(w_lo, w_hi):
-                if labels[r, c] == level or labels[r, c] == upright:
+                rc = r + shift[c]
+                if 0 <= rc < n_rows and (labels[rc, c] == level or labels[rc, c] == upright):
                     n_classed += 1
-                    if labels[r, c] == upright:
+                    if labels[rc, c] == upright:
                         n_upright += 1
         if n_classed == 0 or n_upright > max_upright_share * n_classed:
             continue
@@ -1199,9 +1212,12 @@ def far_flight_bands(
             cls = level if ((j - best_start) % 2 == 0) == best_thin_first else upright
             for r in range(edges[j] + 1, edges[j + 1] + 1):
                 for c in range(c0, c1):
-                    flight[r, c] = True
-                    if labels[r, c] == level or labels[r, c] == upright:
-                        labels[r, c] = cls
+                    rc = r + shift[c]
+                    if rc < 0 or rc >= n_rows:
+                        continue
+                    flight[rc, c] = True
+                    if labels[rc, c] == level or labels[rc, c] == upright:
+                        labels[rc, c] = cls
         fired[c0 // step] = True
     # A flight is wide: blocks that found one with fewer than min_blocks side by side (a pole
     # against a textured background) are undone.

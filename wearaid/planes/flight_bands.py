@@ -68,6 +68,9 @@ def label_far_flight_bands(
     if not cfg.enabled or not np.isfinite(camera_height_m):
         return out, flight
     scale = labels.shape[1] / 320.0
+    # The horizon, up · K^-1 (u, v, 1) = 0, runs at dv/du = -up_x / up_y in the image (square
+    # pixels): a flight's edges, level lines across the walker's way, run along it.
+    row_slope = float(-up[0] / up[1]) if abs(up[1]) > 0.2 else 0.0
     strip = max(2, round(cfg.strip_px * scale))
     step = max(1, strip // 2)
     _kernels.far_flight_bands(
@@ -78,5 +81,6 @@ def label_far_flight_bands(
         max(2, round(cfg.min_rows_px * scale)), cfg.min_rise_m, cfg.max_correlation,
         cfg.min_edge, cfg.edge_share, cfg.thin_ratio, cfg.regular_ratio, cfg.min_bands,
         cfg.slope_deg[0], cfg.slope_deg[1], cfg.max_upright_share,
-        max(1, math.ceil(cfg.min_width_px * scale / step)), LABEL_HORIZONTAL, LABEL_VERTICAL)
+        max(1, math.ceil(cfg.min_width_px * scale / step)), row_slope, LABEL_HORIZONTAL,
+        LABEL_VERTICAL)
     return out, flight
