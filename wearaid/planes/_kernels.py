@@ -1032,20 +1032,19 @@ def far_flight_bands(
     The image is cut into blocks of ``step`` columns, each judged on the ``strip`` columns
     centred on it: per row, the median height above the ground (``up``, the camera
     ``camera_height_m`` above it) and horizontal distance of its points (camera frame, NaN
-    unknown), and the mean grey level, each row followed across the strip at ``row_slope``
-    rows per column (the horizon's slope in the image: a rolled head tilts every step's
-    edges alike). A block whose rows at least ``min_distance`` away and
-    ``min_height`` above the ground number ``min_rows``, rise by ``min_rise`` from their lowest
-    to their highest and climb up the image (the correlation of height with row at most
-    ``max_correlation``) is searched for band edges within ``margin`` rows of them: local
-    maxima of the grey change between rows of at least ``min_edge`` and ``edge_share`` of the
-    strongest change there. The longest run of at
-    least ``min_bands`` consecutive bands that alternate thin and thick (a thin band
-    ``thin_ratio`` times thinner than each neighbour, each thick band within ``regular_ratio``
-    of the thick band before it) whose points climb at ``min_slope_deg``-``max_slope_deg`` and
-    which the model labelled ``upright`` in at most ``max_upright_share`` of its classed pixels
-    is the flight: thin bands are treads (``level``), thick ones risers (``upright``). Only
-    pixels already labelled ``level`` or ``upright`` change, and only in runs of at least
+    unknown), and the mean grey level, each row followed across the strip at ``row_slope`` rows
+    per column (the horizon's slope in the image: a rolled head tilts every step's edges alike).
+    A block whose rows at least ``min_distance`` away and ``min_height`` above the ground number
+    ``min_rows``, rise by ``min_rise`` from their lowest to their highest and climb up the image
+    (the correlation of height with row at most ``max_correlation``) is searched for band edges
+    within ``margin`` rows of them: local maxima of the grey change between rows of at least
+    ``min_edge`` and ``edge_share`` of the strongest change there. The longest run of at least
+    ``min_bands`` consecutive bands that alternate thin and thick (a thin band ``thin_ratio``
+    times thinner than each neighbour, each thick band within ``regular_ratio`` of the thick
+    band before it) whose points climb at ``min_slope_deg``-``max_slope_deg`` and which the
+    model labelled ``upright`` in at most ``max_upright_share`` of its classed pixels is the
+    flight: thin bands are treads (``level``), thick ones risers (``upright``). Only pixels
+    already labelled ``level`` or ``upright`` change, and only in runs of at least
     ``min_blocks`` adjacent blocks that found a flight. Changes ``labels`` in place and marks
     the runs' pixels in ``flight``; returns the pixels changed.
     """
