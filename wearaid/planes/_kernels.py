@@ -1179,6 +1179,17 @@ def far_flight_bands(
                     best_start, best_len, best_thin_first = start, j - start, thin_first
         if best_len < min_bands:
             continue
+        # Nearer the walker a tread grows toward its riser's height: the run's last tread and
+        # the riser below it join it when that tread is still the thinner band and that riser
+        # is as regular as the others.
+        j = best_start + best_len
+        last_thin = ((best_len - 1) % 2 == 0) == best_thin_first
+        if not last_thin and j + 1 < n_bands:
+            w_tread, w_riser = edges[j + 1] - edges[j], edges[j + 2] - edges[j + 1]
+            w_above = edges[j] - edges[j - 1]
+            if (w_tread < w_riser and w_tread < w_above and w_riser <= regular_ratio * w_above
+                    and w_above <= regular_ratio * w_riser):
+                best_len += 2
         ra, rb = edges[best_start] + 1, edges[best_start + best_len]
         # The run's climb: horizontal distance against height (the distance is the noisy one),
         # over its rows above the ground (the ground at a wall's foot would lend it a slope).
