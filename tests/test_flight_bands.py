@@ -126,7 +126,7 @@ def _rolled(points: NDArray[np.float32], truth: NDArray[np.uint8], up: NDArray[n
 def test_a_rolled_heads_flight_is_read_along_the_horizon() -> None:
     # A head rolled 10 degrees tilts every edge by 2.8 rows over a 16 column strip, more than
     # a far tread's height: the strip's rows follow the horizon (without that, 0.81-0.83 of the
-    # flight right on these seeds; with it 0.92).
+    # flight right on these seeds; with it 0.93).
     for seed in range(3):
         points, truth, up, image = _rolled(*_far_flight(seed=seed), roll_deg=10.0)
         out, _ = label_far_flight_bands(points, _read_level(truth), image, up,
