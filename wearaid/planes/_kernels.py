@@ -1020,13 +1020,13 @@ def cast_flight(
 @_jit
 def far_flight_bands(
     pts: NDArray[np.float32], up: NDArray[np.float64], camera_height_m: float,
-    grey: NDArray[np.float32], labels: NDArray[np.uint8], flight: NDArray[np.bool_],
-    strip: int, step: int, margin: int, min_distance: float,
+    grey: NDArray[np.float32], labels: NDArray[np.uint8], out: NDArray[np.uint8],
+    flight: NDArray[np.bool_], strip: int, step: int, margin: int, min_distance: float,
     min_height: float, min_rows: int, min_rise: float, max_correlation: float,
     min_edge: float, edge_share: float, thin_ratio: float, regular_ratio: float,
     min_bands: int, min_slope_deg: float, max_slope_deg: float, max_upright_share: float,
     min_blocks: int, row_slope: float, level: int, upright: int,
-) -> int:
+) -> None:
     """Label a far flight's treads and risers from the image's bands (flight_bands.py says why).
 
     The image is cut into blocks of ``step`` columns, each judged on the ``strip`` columns
@@ -1045,11 +1045,10 @@ def far_flight_bands(
     model labelled ``upright`` in at most ``max_upright_share`` of its classed pixels is the
     flight: thin bands are treads (``level``), thick ones risers (``upright``). Only pixels
     already labelled ``level`` or ``upright`` change, and only in runs of at least
-    ``min_blocks`` adjacent blocks that found a flight. Changes ``labels`` in place and marks
-    the runs' pixels in ``flight``; returns the pixels changed.
+    ``min_blocks`` adjacent blocks that found a flight. Writes the classes into ``out`` (a copy
+    of ``labels`` on entry) and marks the runs' pixels in ``flight``.
     """
     n_rows, width = labels.shape
-    original = labels.copy()
     n_blocks = (width + step - 1) // step
     fired = np.zeros(n_blocks, dtype=np.bool_)
     buf = np.empty(strip)
@@ -1212,9 +1211,9 @@ def far_flight_bands(
         for r in range(ra, rb + 1):
             for c in range(w_lo, w_hi):
                 rc = r + shift[c]
-                if 0 <= rc < n_rows and (labels[rc, c] == level or labels[rc, c] == upright):
+                if 0 <= rc < n_rows and (out[rc, c] == level or out[rc, c] == upright):
                     n_classed += 1
-                    if labels[rc, c] == upright:
+                    if out[rc, c] == upright:
                         n_upright += 1
         if n_classed == 0 or n_upright > max_upright_share * n_classed:
             continue
@@ -1226,12 +1225,11 @@ def far_flight_bands(
                     if rc < 0 or rc >= n_rows:
                         continue
                     flight[rc, c] = True
-                    if labels[rc, c] == level or labels[rc, c] == upright:
-                        labels[rc, c] = cls
+                    if out[rc, c] == level or out[rc, c] == upright:
+                        out[rc, c] = cls
         fired[c0 // step] = True
     # A flight is wide: blocks that found one with fewer than min_blocks side by side (a pole
     # against a textured background) are undone.
-    changed = 0
     b = 0
     while b < n_blocks:
         if not fired[b]:
@@ -1240,12 +1238,9 @@ def far_flight_bands(
         b_end = b
         while b_end < n_blocks and fired[b_end]:
             b_end += 1
-        for c in range(b * step, min(width, b_end * step)):
-            for r in range(n_rows):
-                if b_end - b < min_blocks:
-                    labels[r, c] = original[r, c]
+        if b_end - b < min_blocks:
+            for c in range(b * step, min(width, b_end * step)):
+                for r in range(n_rows):
+                    out[r, c] = labels[r, c]
                     flight[r, c] = False
-                elif labels[r, c] != original[r, c]:
-                    changed += 1
         b = b_end
-    return changed

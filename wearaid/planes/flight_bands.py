@@ -75,8 +75,8 @@ def label_far_flight_bands(
     step = max(1, strip // 2)
     _kernels.far_flight_bands(
         np.ascontiguousarray(points, dtype=np.float32), np.asarray(up, dtype=np.float64),
-        float(camera_height_m), np.ascontiguousarray(image, dtype=np.float32), out, flight, strip,
-        step,
+        float(camera_height_m), np.ascontiguousarray(image, dtype=np.float32),
+        np.ascontiguousarray(labels), out, flight, strip, step,
         max(1, round(cfg.margin_px * scale)), cfg.min_distance_m, cfg.min_height_m,
         max(2, round(cfg.min_rows_px * scale)), cfg.min_rise_m, cfg.max_correlation,
         cfg.min_edge, cfg.edge_share, cfg.thin_ratio, cfg.regular_ratio, cfg.min_bands,
