@@ -27,6 +27,7 @@ from wearaid.planes.detector import (
     _angle_to_up,
     _fitted_tilt_only,
     _ground_noise,
+    _level_consensus,
     _Segments,
     detect_planes,
 )
@@ -487,7 +488,8 @@ def test_a_strip_of_ground_corrects_the_imu_up_only_within_an_imus_error() -> No
     points, _, up, K = stepped_cloud(edges, heights, noise_at_1m=0.002, seed=8)
     imu = tilt(0.06) @ up  # 3.4 degrees off: more than the strip may correct
     model = detect_planes(points, CONFIG.planes, imu, K=K)
-    assert _angle_deg(model.up[None, :], imu[None, :])[0] < 1e-6
+    # (only its roll may move the up, the strip being metres wide: by a hundredth of a degree)
+    assert _angle_deg(model.up[None, :], imu[None, :])[0] < 0.05
     imu = tilt(0.01) @ up  # 0.6 degrees off: within it, the strip refines the IMU
     model = detect_planes(points, CONFIG.planes, imu, K=K)
     assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
@@ -495,6 +497,71 @@ def test_a_strip_of_ground_corrects_the_imu_up_only_within_an_imus_error() -> No
     points, _, up, K = stepped_cloud([e + 2.0 for e in edges], heights, noise_at_1m=0.002, seed=8)
     model = detect_planes(points, CONFIG.planes, tilt(0.06) @ up, K=K)
     assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.3
+
+
+def _roll_pitch_deg(vec: NDArray[np.float64], up: NDArray[np.float64]) -> tuple[float, float]:
+    """How far ``vec`` leans from ``up`` sideways (roll) and forwards (pitch), in degrees."""
+    body = body_rotation(up) @ vec
+    return (math.degrees(math.atan2(body[0], body[1])),
+            math.degrees(math.atan2(body[2], body[1])))
+
+
+def test_a_strip_of_ground_corrects_the_imus_roll_but_not_its_pitch() -> None:
+    # Right in front of a flight the near levels are strips 30 cm deep but metres wide: across,
+    # their fit has all the leverage a pitch lacks. An IMU rolled 1.7° and pitched 3.4° keeps
+    # its pitch (beyond what a strip may correct) and loses its roll; a strip as narrow as
+    # up_min_span_m across gives neither.
+    edges = [1.3, 1.6, 1.9, 2.2, 2.5]
+    heights = [0.15, 0.30, 0.45, 0.60, 0.75]
+    points, _, up, K = stepped_cloud(edges, heights, noise_at_1m=0.002, seed=8)
+    forward = body_rotation(up)[2]
+    imu = _rotation_about(forward, math.radians(1.7)) @ _rotation_about(
+        body_rotation(up)[0], math.radians(3.4)) @ up
+    imu_roll, imu_pitch = _roll_pitch_deg(imu, up)
+    assert abs(abs(imu_roll) - 1.7) < 0.1 and abs(abs(imu_pitch) - 3.4) < 0.1
+    model = detect_planes(points, CONFIG.planes, imu, K=K)
+    roll, pitch = _roll_pitch_deg(model.up, up)
+    assert abs(roll) < 0.2, (roll, pitch)
+    assert abs(pitch - imu_pitch) < 0.05, (roll, pitch)
+    assert model.up_source == "imu"
+    # The same strips 25 cm wide (columns 140-180 at 1.3-1.6 m): the IMU's up stands.
+    narrow = points.copy()
+    narrow[:, :140] = np.nan
+    narrow[:, 180:] = np.nan
+    width = np.nanpercentile(narrow[..., 0], 95) - np.nanpercentile(narrow[..., 0], 5)
+    assert width < CONFIG.planes.clustering.up_min_span_m
+    model = detect_planes(narrow, CONFIG.planes, imu, K=K)
+    assert _angle_deg(model.up[None, :], imu[None, :])[0] < 1e-6
+
+
+def test_a_ground_fit_that_follows_a_merged_step_loses_to_the_up_it_corrects() -> None:
+    # The near ground and, from 2.3 m, a kerb's top 15 cm up, taken as one level (the offset
+    # vote merged them on curb_up, where the fit put the up 4.7-5.3° off an IMU 1.1° off): a
+    # plane through both is tilted, and fewer of the points lie on one height along its normal
+    # than along the true up. On the ground alone, the fit beats an IMU 2° off.
+    points, _, up, _ = stepped_cloud([2.3], [0.15], noise_at_1m=0.004, seed=3)
+    flat = points.reshape(-1, 3).astype(np.float64)
+    near = flat[np.isfinite(flat[:, 2]) & (flat[:, 2] < 3.0)]
+
+    def fitted_up(sample: NDArray[np.float64]) -> NDArray[np.float64]:
+        _, _, vt = np.linalg.svd(sample - sample.mean(axis=0), full_matrices=False)
+        return vt[2] * np.sign(vt[2] @ up)
+
+    cfg = CONFIG.planes.clustering
+    merged = fitted_up(near)
+    assert _angle_deg(merged[None, :], up[None, :])[0] > 1.5
+    assert _level_consensus(near, merged, cfg) < 0.8 * _level_consensus(near, up, cfg)
+    ground = near[np.abs(near @ up + 1.6) < 0.05]
+    imu = _rotation_about(body_rotation(up)[0], math.radians(2.0)) @ up
+    fit = fitted_up(ground)
+    assert _angle_deg(fit[None, :], up[None, :])[0] < 0.2
+    assert _level_consensus(ground, fit, cfg) > 1.05 * _level_consensus(ground, imu, cfg)
+
+
+def _rotation_about(axis: NDArray[np.float64], angle_rad: float) -> NDArray[np.float64]:
+    """Rodrigues' rotation matrix about a unit ``axis``."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + math.sin(angle_rad) * k + (1.0 - math.cos(angle_rad)) * (k @ k)
 
 
 def test_a_strip_of_ground_before_a_drop_refines_the_up_only_within_an_imus_error() -> None:

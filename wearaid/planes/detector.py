@@ -454,27 +454,52 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
 
 def _level_as_up(
     abc: NDArray[np.float64], up: NDArray[np.float64], anchor: NDArray[np.float64],
-    strip: bool, cfg: ClusterConfig,
+    cfg: ClusterConfig, sample: NDArray[np.floating], pitch: bool = True,
 ) -> NDArray[np.float64]:
-    """The normal of a fitted level (inverse-depth plane ``abc``) as the new up, unless it is
-    further than ``up_correction_max_deg`` from ``anchor``, the frame's first up (the IMU's or
-    the estimated one: bounding each pass's correction alone would let the passes add up), or,
-    for a ``strip`` (a level shorter than ``up_min_span_m``), further than
-    ``up_strip_correction_max_deg`` from ``up``, the up it is given.
+    """The normal of a fitted level (inverse-depth plane ``abc`` through ``sample``, (N, 3)
+    of its points or voxel centroids) as the new up, unless it is further than
+    ``up_correction_max_deg`` from ``anchor``, the frame's first up (the IMU's or the
+    estimated one: bounding each pass's correction alone would let the passes add up).
 
-    A strip has little leverage on pitch, however many points it has: its risers' smear, or
-    stereo's depth bias at its two ends, tilts it by degrees (pitched 20°, the ground before
-    curb_down's edge, 2.4-3.0 m ahead, put the up 3.7° off an IMU 1.2° off). Bounded against
-    the up it is given, not the IMU's, it can finish a longer level's correction: before a step
-    up, 1.8-2.1 m ahead, an IMU 2.1° off, corrected to 0.9° by the voxels, goes on to 0.55°.
+    A strip (a level reaching less than ``up_min_span_m`` in depth) has little leverage on
+    pitch, however many points it has: its risers' smear, or stereo's depth bias at its two
+    ends, tilts it by degrees (pitched 20°, the ground before curb_down's edge, 2.4-3.0 m
+    ahead, put the up 3.7° off an IMU 1.2° off). Within ``up_strip_correction_max_deg`` of
+    ``up``, the up it is given, it may finish a longer level's correction (before a step up,
+    1.8-2.1 m ahead, an IMU 2.1° off, corrected to 0.9° by the voxels, goes on to 0.55°).
+    Beyond it, or where ``pitch`` is False, only the tilt along the strip's length is taken,
+    when it is at least ``up_min_span_m`` long: along, a tread or a kerb's strip is metres of
+    leverage (the treads before stairs_up_6's walker, 1.2-1.7 m ahead: level within 0.01° of
+    gravity across the view, 1.9° off along it, with an IMU rolled 1.7°); across it, the smear
+    at its edges tilts it, and that tilt, about the edge, leaks into a roll where the head is
+    turned from the edge (stairs_down at 6.1 s, 6° of yaw: 0.8-1.0° of roll).
     """
     normal, _ = plane_from_abc(abc[None, :])
     fitted = normal[0] * np.sign(normal[0] @ up)
+    strip = _span(sample[:, 2]) < cfg.up_min_span_m
+    if not pitch or (strip and fitted @ up < np.cos(np.radians(cfg.up_strip_correction_max_deg))):
+        rotation = body_rotation(up)
+        flat = np.asarray(sample, dtype=np.float64) @ rotation[[0, 2]].T  # (N, 2): body x, z
+        along = _long_axis(flat)
+        if _span(flat @ along) < cfg.up_min_span_m:
+            return up
+        body = rotation @ fitted
+        tilt = np.array([body[0], body[2]])
+        tilt = (tilt @ along) * along  # the tilt across the strip stays the given up's
+        body = np.array([tilt[0], body[1], tilt[1]])
+        fitted = rotation.T @ (body / np.linalg.norm(body))
     if fitted @ anchor < np.cos(np.radians(cfg.up_correction_max_deg)):
         return up
-    if strip and fitted @ up < np.cos(np.radians(cfg.up_strip_correction_max_deg)):
-        return up
     return np.asarray(fitted, dtype=np.float64)
+
+
+def _long_axis(flat: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(2,) unit direction along which the (N, 2) points spread the most."""
+    if len(flat) < 3:
+        return np.array([1.0, 0.0])
+    centred = flat - flat.mean(axis=0)
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    return np.asarray(vectors[:, -1], dtype=np.float64)
 
 
 def _near_ground_up(
@@ -501,8 +526,9 @@ def _near_ground_up(
     abc, ok = solve_sums(fits.sums[ground].sum(axis=0, keepdims=True))
     # In front of a flight the level may be a tread's strip between two risers. (The refinement
     # after clustering leaves a riser's foot out too; these voxels are not yet in planes.)
-    strip = _span(fits.centroids[ground, 2]) < cfg.up_min_span_m
-    return _level_as_up(abc[0], up, anchor, strip, cfg) if ok[0] else up
+    if not ok[0]:
+        return up
+    return _level_as_up(abc[0], up, anchor, cfg, fits.centroids[ground])
 
 
 def _span(depth: NDArray[np.floating]) -> float:
@@ -541,27 +567,54 @@ def _refined_up(
         return up
     trimmed, after_step = _clear_of_risers(points, point_plane, plane_normals, up, ground, mask,
                                            cfg)
+    pitch = True
     if after_step and (trimmed.sum() < cfg.up_min_plane_points
                        or _span(points[..., 2][trimmed]) < cfg.up_min_span_m):
-        # The far strip of a level a step up: no plane to refine on (step_up 1.8 m ahead, up
+        # The far strip of a level a step up: no pitch to refine on (step_up 1.8 m ahead, up
         # 0.4° off: its 27 cm fitted, 4.7° off; fitted untrimmed, 1.9°, the frame's error
-        # 0.085; kept, 0.012). The nearest level's strip before a step up, below, is the
-        # best-measured ground there is (step_up 2 m ahead: 0.9 -> 0.5°).
-        return up
+        # 0.085; kept, 0.012), only its tilt along it. The nearest level's strip before a step
+        # up, below, is the best-measured ground there is (step_up 2 m ahead: 0.9 -> 0.5°).
+        pitch = False
     if trimmed.sum() >= cfg.up_min_plane_points:
         mask = trimmed
     elif _span(points[..., 2][mask]) < cfg.up_min_span_m:
-        # A strip whose far part is a riser's foot (a tread between two risers): no plane to
-        # refine on (the voxels' first correction, bounded for strips, stands).
-        return up
+        # A strip whose far part is a riser's foot (a tread between two risers): no pitch to
+        # refine on (the voxels' first correction, bounded for strips, stands), only its tilt
+        # along it.
+        pitch = False
     # Some thousands of the near ground's points fix its plane: stride down to about that.
     idx = np.flatnonzero(mask)
     stride = max(1, len(idx) // cfg.up_fit_points)
     a, b, c, ok = _kernels.plane_fit_of_points(points, idx.astype(np.int64), stride)
     if not ok:
         return up
-    depth = points[..., 2].reshape(-1)[idx[::stride]].astype(np.float64)
-    return _level_as_up(np.array([a, b, c]), up, anchor, _span(depth) < cfg.up_min_span_m, cfg)
+    fitted = gather(points, idx[::stride]).astype(np.float64)
+    new_up = _level_as_up(np.array([a, b, c]), up, anchor, cfg, fitted, pitch)
+    long = pitch and _span(fitted[:, 2]) >= cfg.up_min_span_m
+    if long and new_up is not up and _level_consensus(fitted, new_up, cfg) < _level_consensus(
+            fitted, up, cfg):
+        # A level long enough to correct the pitch by degrees is fitted by least squares,
+        # which follow whatever joined the ground: a step's far level that the offset vote
+        # merged into it (curb_up 2.3 m before the kerb, an IMU 1.1° off: fitted 4.7° off, then
+        # 5.3°). Level to the corrected up, fewer of its points would lie on one height than to
+        # the up it was given: the given up stands. (A strip's correction is bounded already.)
+        return up
+    return new_up
+
+
+def _level_consensus(sample: NDArray[np.float64], up: NDArray[np.float64],
+                     cfg: ClusterConfig) -> int:
+    """How many of a level's (N, 3) points lie on one height along ``up``: within a voxel's
+    offset uncertainty (``offset_sigma_m`` at 1 m, growing with depth squared) of the best of
+    the five commonest ``offset_bin_m`` heights."""
+    height = sample @ up
+    tol = cfg.offset_sigma_m * np.maximum(sample[:, 2], 0.5) ** 2
+    bins = np.round(height / cfg.offset_bin_m).astype(np.int64)
+    values, counts = np.unique(bins, return_counts=True)
+    best = 0
+    for value in values[np.argsort(-counts)[:5]]:
+        best = max(best, int(np.count_nonzero(np.abs(height - value * cfg.offset_bin_m) <= tol)))
+    return best
 
 
 def _clear_of_risers(
