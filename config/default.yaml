@@ -102,7 +102,7 @@ planes:
     plateau_enabled: true, plateau_min_tilt_deg: 10.0, plateau_upright_max_deg: 60.0,
     plateau_half_window_px: 3, plateau_tolerance: 0.3, plateau_min_rows: 3, plateau_context_px: 4,
     plateau_max_depth_m: 4.5, plateau_min_below_camera_m: 0.05}
-  flight_bands: {enabled: true, min_distance_m: 4.5, min_height_m: 0.04, min_rows_px: 12,
+  flight_bands: {enabled: true, min_distance_m: 4.5, extend_to_m: 3.5, min_height_m: 0.04, min_rows_px: 12,
     min_rise_m: 0.25, max_correlation: -0.8, strip_px: 16, margin_px: 10, min_edge: 8.0,
     edge_share: 0.15, thin_ratio: 1.4, regular_ratio: 1.5, min_bands: 5, slope_deg: [12.0, 72.0],
     max_upright_share: 0.8, min_width_px: 24}

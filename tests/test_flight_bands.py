@@ -53,12 +53,12 @@ def _image(points: NDArray[np.float32], truth: NDArray[np.uint8], up: NDArray[np
 
 
 def _far_flight(tread: float = 175.0, riser: float = 95.0, start_m: float = 5.0,
-                seed: int = 0) -> tuple[NDArray[np.float32], NDArray[np.uint8],
-                                        NDArray[np.float64], NDArray[np.uint8]]:
-    """Six 15 cm steps on 33 cm treads from ``start_m`` on: the smeared cloud, the truth, up
-    and the image."""
-    edges = [start_m + 0.33 * k for k in range(6)]
-    heights = [0.15 * (k + 1) for k in range(6)]
+                seed: int = 0, steps: int = 6, going_m: float = 0.33) -> tuple[
+        NDArray[np.float32], NDArray[np.uint8], NDArray[np.float64], NDArray[np.uint8]]:
+    """``steps`` 15 cm steps on ``going_m`` treads from ``start_m`` on: the smeared cloud, the
+    truth, up and the image."""
+    edges = [start_m + going_m * k for k in range(steps)]
+    heights = [0.15 * (k + 1) for k in range(steps)]
     points, truth, up, _ = stepped_cloud(edges, heights, camera_height_m=CAMERA_HEIGHT_M,
                                          noise_at_1m=0.002, max_range_m=7.5, seed=seed)
     image = _image(points, truth, up, tread, riser, seed=seed)
@@ -142,6 +142,56 @@ def test_a_near_flight_is_left_to_the_planar_model() -> None:
     out, _ = label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M, CFG)
     far = points[..., 2] >= CFG.min_distance_m
     np.testing.assert_array_equal(out[~far], before[~far])
+
+
+def _nearer_than(points: NDArray[np.float32], up: NDArray[np.float64], lo: float,
+                 hi: float) -> NDArray[np.bool_]:
+    """Pixels whose horizontal distance from the camera lies in [lo, hi) metres."""
+    p = np.nan_to_num(points.astype(np.float64))
+    along = p @ up
+    dist = np.sqrt(np.maximum((p * p).sum(axis=-1) - along * along, 0.0))
+    return (dist >= lo) & (dist < hi) & np.isfinite(points[..., 2])
+
+
+def test_a_far_flights_run_goes_on_nearer_while_its_bands_alternate() -> None:
+    # Eight steps from 3.6 m: the run found beyond 4.5 m goes on down the flight toward
+    # extend_to_m (3.5 m) while its treads are still the thinner bands; stopped at 4.5 m, the
+    # steps 4-4.5 m away stay the level the smeared cloud reads (measured on seeds 0-3: 0.46
+    # right before, 0.55-0.57 stopped, 0.85-0.87 going on).
+    assert CFG.extend_to_m < CFG.min_distance_m
+    stopped = dataclasses.replace(CFG, extend_to_m=CFG.min_distance_m)
+    for seed in (0, 3):
+        points, truth, up, image = _far_flight(start_m=3.6, steps=8, seed=seed)
+        before = _read_level(truth)
+        out, flight = label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M, CFG)
+        out_stopped, _ = label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M,
+                                                stopped)
+        near = _nearer_than(points, up, 4.0, CFG.min_distance_m) & (truth > 0)
+        assert np.mean(before[near] == truth[near]) < 0.5
+        assert np.mean(out_stopped[near] == truth[near]) < 0.65
+        assert np.mean(out[near] == truth[near]) > 0.8
+        assert flight[near].mean() > 0.5
+        nearest = _nearer_than(points, up, 3.5, 4.0) & (truth > 0)
+        assert np.mean(out[nearest] == truth[nearest]) >= np.mean(before[nearest] == truth[nearest])
+        assert _flight_accuracy(out, truth, points, up) > _flight_accuracy(out_stopped, truth,
+                                                                            points, up)
+
+
+def test_garden_steps_are_not_inverted_where_their_treads_outgrow_the_risers() -> None:
+    # 45 cm treads on 15 cm risers, 3.0-6.6 m away: beyond about 5 m the tread is the thinner
+    # band, nearer than about 4 m it is as thick as the riser (f g (H - h) / z^2 against
+    # f r / z), and nearer than 2.6 m it would be thicker. A run that goes on nearer must stop
+    # where the bands no longer alternate: whatever the rule changes nearer than 4.5 m, it
+    # changes to the truth, even allowed down to 3 m.
+    points, truth, up, image = _far_flight(start_m=3.0, steps=8, going_m=0.45)
+    before = _read_level(truth)
+    deep = dataclasses.replace(CFG, extend_to_m=3.0)
+    for cfg in (CFG, deep):
+        out, _ = label_far_flight_bands(points, before, image, up, CAMERA_HEIGHT_M, cfg)
+        near = _nearer_than(points, up, 2.5, CFG.min_distance_m) & (truth > 0)
+        changed = near & (out != before)
+        assert np.mean(out[changed] == truth[changed]) > 0.8 if changed.any() else True
+        assert np.mean(out[near] == truth[near]) >= np.mean(before[near] == truth[near])
 
 
 def test_bands_on_level_ground_are_no_flight() -> None:

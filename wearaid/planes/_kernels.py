@@ -1022,7 +1022,7 @@ def far_flight_bands(
     pts: NDArray[np.float32], up: NDArray[np.float64], camera_height_m: float,
     grey: NDArray[np.float32], labels: NDArray[np.uint8], out: NDArray[np.uint8],
     flight: NDArray[np.bool_], strip: int, step: int, margin: int, min_distance: float,
-    min_height: float, min_rows: int, min_rise: float, max_correlation: float,
+    extend_to: float, min_height: float, min_rows: int, min_rise: float, max_correlation: float,
     min_edge: float, edge_share: float, thin_ratio: float, regular_ratio: float,
     min_bands: int, min_slope_deg: float, max_slope_deg: float, max_upright_share: float,
     min_blocks: int, row_slope: float, level: int, upright: int,
@@ -1043,7 +1043,9 @@ def far_flight_bands(
     times thinner than each neighbour, each thick band within ``regular_ratio`` of the thick
     band before it) whose points climb at ``min_slope_deg``-``max_slope_deg`` and which the
     model labelled ``upright`` in at most ``max_upright_share`` of its classed pixels is the
-    flight: thin bands are treads (``level``), thick ones risers (``upright``). Only pixels
+    flight: thin bands are treads (``level``), thick ones risers (``upright``). The run must
+    begin among the far rows, but may go on down to rows ``extend_to`` away (edges are searched
+    that far too) for as long as its bands keep alternating. Only pixels
     already labelled ``level`` or ``upright`` change, and only in runs of at least
     ``min_blocks`` adjacent blocks that found a flight. Writes the classes into ``out`` (a copy
     of ``labels`` on entry) and marks the runs' pixels in ``flight``.
@@ -1053,6 +1055,7 @@ def far_flight_bands(
     fired = np.zeros(n_blocks, dtype=np.bool_)
     buf = np.empty(strip)
     h_row = np.empty(n_rows)
+    h_near = np.empty(n_rows)
     d_row = np.empty(n_rows)
     profile = np.empty(n_rows)
     edges = np.empty(n_rows, dtype=np.int64)
@@ -1076,6 +1079,7 @@ def far_flight_bands(
         for r in range(n_rows):
             # the medians of the row's finite distances and (if far) heights, by insertion sort
             h_row[r] = math.nan
+            h_near[r] = math.nan
             for which in range(2):
                 k = 0
                 for c in range(w_lo, w_hi):
@@ -1093,10 +1097,12 @@ def far_flight_bands(
                 med = math.nan if k == 0 else 0.5 * (buf[(k - 1) // 2] + buf[k // 2])
                 if which == 0:
                     d_row[r] = med
-                    if not med >= min_distance:
+                    if not med >= extend_to:
                         break
                 else:
-                    h_row[r] = med
+                    h_near[r] = med
+                    if d_row[r] >= min_distance:
+                        h_row[r] = med
             s = 0.0
             n_grey = 0
             for c in range(w_lo, w_hi):
@@ -1141,7 +1147,11 @@ def far_flight_bands(
             continue
         # Band edges: rows i where the change from row i to i + 1 is a local maximum, at
         # least min_edge and edge_share of the strongest change searched.
-        i_lo, i_hi = max(1, r_top - margin), min(n_rows - 2, r_bottom + margin)
+        r_near = r_bottom  # the lowest row a run may go on to, nearer than min_distance
+        for r in range(r_bottom + 1, n_rows):
+            if d_row[r] >= extend_to and h_near[r] > min_height:
+                r_near = r
+        i_lo, i_hi = max(1, r_top - margin), min(n_rows - 2, max(r_bottom, r_near) + margin)
         strongest = 0.0
         for i in range(i_lo, i_hi + 1):
             strongest = max(strongest, abs(profile[i + 1] - profile[i]))
@@ -1159,6 +1169,8 @@ def far_flight_bands(
         # The longest alternating run: band j spans rows edges[j] + 1 .. edges[j + 1].
         best_start, best_len, best_thin_first = -1, 0, False
         for start in range(n_bands):
+            if start + min_bands < n_edges and edges[start + min_bands] > r_bottom + margin:
+                break  # a run starts among the far rows
             for thin_first in (True, False):
                 j = start
                 while j < n_bands:
@@ -1194,12 +1206,12 @@ def far_flight_bands(
         # over its rows above the ground (the ground at a wall's foot would lend it a slope).
         n = sh = sd = shh = shd = 0.0
         for r in range(ra, rb + 1):
-            if h_row[r] > min_height and math.isfinite(d_row[r]):
+            if h_near[r] > min_height and math.isfinite(d_row[r]):
                 n += 1.0
-                sh += h_row[r]
+                sh += h_near[r]
                 sd += d_row[r]
-                shh += h_row[r] * h_row[r]
-                shd += h_row[r] * d_row[r]
+                shh += h_near[r] * h_near[r]
+                shd += h_near[r] * d_row[r]
         den = n * shh - sh * sh
         if n < min_rows // 2 or den <= 0.0:
             continue

@@ -293,6 +293,11 @@ class FlightBandsConfig:
         4.5, help="rows nearer than this (horizontally) are left to the planar model; beyond "
         "it a flight's tread is the thinner of its two bands in the image", unit="m", min=0.0,
         max=50.0)
+    extend_to_m: float = param(
+        4.5, help="a run of bands found beyond min_distance_m goes on nearer, down to this "
+        "distance, for as long as its bands keep alternating thin and thick (where a tread "
+        "grows to its riser's height they stop alternating, before they could invert); "
+        "min_distance_m or more: no further than min_distance_m", unit="m", min=0.0, max=50.0)
     min_height_m: float = param(0.04, help="rows less than this above the ground are no "
                                 "flight's", unit="m", min=0.0, max=2.0)
     min_rows_px: int = param(12, help="far rows above the ground (at 320 px width) a strip "

@@ -16,7 +16,12 @@ height of about f g (H - h) / z^2 rows and a riser of rise r over about f r / z,
 is the thinner band whenever z > (g / r)(H - h), i.e. beyond 2.2 x 1.65 = 3.6 m for the
 flattest common flights (33 cm treads on 15 cm rises) seen from head height. The rule asks for
 ``min_distance_m`` (4.5 m) and a band ``thin_ratio`` (1.4) times thinner than both neighbours,
-so a flight whose treads are no thinner is left alone rather than inverted.
+so a flight whose treads are no thinner is left alone rather than inverted. A run found there
+goes on nearer, down to ``extend_to_m`` (3.5 m), for as long as its bands keep alternating: the
+ratio of a tread's rows to its riser's, g (H - h) / (r z), grows steadily as the flight nears, so
+before a tread could become the thicker band the two are alike for a step or more, and the run
+stops there (45 cm garden treads on 15 cm risers: alike at about 4 m, inverted only nearer than
+2.6 m).
 
 What it must not take for a flight: a brick wall's courses (bands, but the model labels the
 wall upright and its points do not climb away from the walker: ``max_upright_share``,
@@ -77,7 +82,8 @@ def label_far_flight_bands(
         np.ascontiguousarray(points, dtype=np.float32), np.asarray(up, dtype=np.float64),
         float(camera_height_m), np.ascontiguousarray(image, dtype=np.float32),
         np.ascontiguousarray(labels), out, flight, strip, step,
-        max(1, round(cfg.margin_px * scale)), cfg.min_distance_m, cfg.min_height_m,
+        max(1, round(cfg.margin_px * scale)), cfg.min_distance_m,
+        min(cfg.extend_to_m, cfg.min_distance_m), cfg.min_height_m,
         max(2, round(cfg.min_rows_px * scale)), cfg.min_rise_m, cfg.max_correlation,
         cfg.min_edge, cfg.edge_share, cfg.thin_ratio, cfg.regular_ratio, cfg.min_bands,
         cfg.slope_deg[0], cfg.slope_deg[1], cfg.max_upright_share,
