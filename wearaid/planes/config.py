@@ -294,7 +294,7 @@ class FlightBandsConfig:
         "it a flight's tread is the thinner of its two bands in the image", unit="m", min=0.0,
         max=50.0)
     extend_to_m: float = param(
-        4.5, help="a run of bands found beyond min_distance_m goes on nearer, down to this "
+        3.5, help="a run of bands found beyond min_distance_m goes on nearer, down to this "
         "distance, for as long as its bands keep alternating thin and thick (where a tread "
         "grows to its riser's height they stop alternating, before they could invert); "
         "min_distance_m or more: no further than min_distance_m", unit="m", min=0.0, max=50.0)
