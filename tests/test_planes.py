@@ -865,6 +865,22 @@ def test_no_riser_is_rendered_where_none_faces_the_walker() -> None:
         assert np.array_equal(with_r.labels, without.labels)
 
 
+@pytest.mark.xfail(strict=True, reason="known gap (twenty-second session): a step up of 5-8 cm "
+                   "merges into the ground; see the README's planar detector section")
+@pytest.mark.parametrize("rise_m", [0.06, 0.08])
+def test_a_low_step_up_is_a_level_of_its_own(rise_m: float) -> None:
+    """A low step (a raised slab, a low kerb, a threshold) 2 m ahead, analytic and barely noisy,
+    the up exact: its upper level should be a level of its own. Today it is not: the voxels'
+    first correction of the up fits both levels as one ground (the up 2.7° / 3.6° off), and even
+    with the up left exact the offset vote, whose kernels are 2-4 cm wide there, finds one peak.
+    10 cm steps are found at 1.6-3 m (0.088-0.099 m). Strict: when it passes, drop the mark."""
+    points, _, up, K = stepped_cloud([2.0], [rise_m], noise_at_1m=0.004, seed=1)
+    model = detect_planes(points, CONFIG.planes, up, K=K)
+    levels = [p.height_m for p in model.planes if p.cls == HORIZONTAL and p.n_points > 2000]
+    assert any(abs(h - rise_m) <= 0.02 for h in levels), levels
+    assert _angle_deg(model.up[None, :], up[None, :])[0] < 0.5
+
+
 @pytest.mark.parametrize(
     ("scenario", "t_s", "truth_m"),
     # the frames where the scenario's step is 2.0 m ahead
