@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -559,9 +560,9 @@ def test_a_ground_fit_that_follows_a_merged_step_loses_to_the_up_it_corrects() -
 
 
 def _rotation_about(axis: NDArray[np.float64], angle_rad: float) -> NDArray[np.float64]:
-    """Rodrigues' rotation matrix about a unit ``axis``."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + math.sin(angle_rad) * k + (1.0 - math.cos(angle_rad)) * (k @ k)
+    """The rotation by ``angle_rad`` about a unit ``axis``."""
+    matrix, _ = cv2.Rodrigues(np.asarray(axis, dtype=np.float64) * angle_rad)
+    return np.asarray(matrix, dtype=np.float64)
 
 
 def test_a_strip_of_ground_before_a_drop_refines_the_up_only_within_an_imus_error() -> None:

@@ -1055,7 +1055,6 @@ def far_flight_bands(
     fired = np.zeros(n_blocks, dtype=np.bool_)
     buf = np.empty(strip)
     h_row = np.empty(n_rows)
-    h_near = np.empty(n_rows)
     d_row = np.empty(n_rows)
     profile = np.empty(n_rows)
     edges = np.empty(n_rows, dtype=np.int64)
@@ -1077,9 +1076,9 @@ def far_flight_bands(
             shift[c] = round((c - (c0 + 0.5 * step)) * row_slope)
         r_top, r_bottom, n_far = n_rows, -1, 0
         for r in range(n_rows):
-            # the medians of the row's finite distances and (if far) heights, by insertion sort
+            # the medians of the row's finite distances and (if extend_to away) heights, by
+            # insertion sort
             h_row[r] = math.nan
-            h_near[r] = math.nan
             for which in range(2):
                 k = 0
                 for c in range(w_lo, w_hi):
@@ -1100,9 +1099,7 @@ def far_flight_bands(
                     if not med >= extend_to:
                         break
                 else:
-                    h_near[r] = med
-                    if d_row[r] >= min_distance:
-                        h_row[r] = med
+                    h_row[r] = med
             s = 0.0
             n_grey = 0
             for c in range(w_lo, w_hi):
@@ -1117,10 +1114,11 @@ def far_flight_bands(
                 r_bottom = max(r_bottom, r)
         if n_far < min_rows:
             continue
-        # Rising: the highest rows' height over the lowest's, and height against row.
+        # Rising, over the far rows: the highest rows' height over the lowest's, and height
+        # against row.
         n = sr = sh = srr = shh = srh = 0.0
         for r in range(r_top, r_bottom + 1):
-            if math.isfinite(h_row[r]):
+            if d_row[r] >= min_distance and math.isfinite(h_row[r]):
                 n += 1.0
                 sr += r
                 sh += h_row[r]
@@ -1134,13 +1132,13 @@ def far_flight_bands(
             continue
         k = 0
         for r in range(r_top, r_bottom + 1):
-            if math.isfinite(h_row[r]) and k < 4:
+            if d_row[r] >= min_distance and math.isfinite(h_row[r]) and k < 4:
                 buf[k] = h_row[r]
                 k += 1
         top = np.median(buf[:k])
         k = 0
         for r in range(r_bottom, r_top - 1, -1):
-            if math.isfinite(h_row[r]) and k < 4:
+            if d_row[r] >= min_distance and math.isfinite(h_row[r]) and k < 4:
                 buf[k] = h_row[r]
                 k += 1
         if top - np.median(buf[:k]) < min_rise:
@@ -1149,7 +1147,7 @@ def far_flight_bands(
         # least min_edge and edge_share of the strongest change searched.
         r_near = r_bottom  # the lowest row a run may go on to, nearer than min_distance
         for r in range(r_bottom + 1, n_rows):
-            if d_row[r] >= extend_to and h_near[r] > min_height:
+            if d_row[r] >= extend_to and h_row[r] > min_height:
                 r_near = r
         i_lo, i_hi = max(1, r_top - margin), min(n_rows - 2, max(r_bottom, r_near) + margin)
         strongest = 0.0
@@ -1206,12 +1204,12 @@ def far_flight_bands(
         # over its rows above the ground (the ground at a wall's foot would lend it a slope).
         n = sh = sd = shh = shd = 0.0
         for r in range(ra, rb + 1):
-            if h_near[r] > min_height and math.isfinite(d_row[r]):
+            if h_row[r] > min_height and math.isfinite(d_row[r]):
                 n += 1.0
-                sh += h_near[r]
+                sh += h_row[r]
                 sd += d_row[r]
-                shh += h_near[r] * h_near[r]
-                shd += h_near[r] * d_row[r]
+                shh += h_row[r] * h_row[r]
+                shd += h_row[r] * d_row[r]
         den = n * shh - sh * sh
         if n < min_rows // 2 or den <= 0.0:
             continue

@@ -455,6 +455,7 @@ def _cell_candidates(fits: VoxelFits, vox_plane: NDArray[np.int64], n_cand: int)
 def _level_as_up(
     abc: NDArray[np.float64], up: NDArray[np.float64], anchor: NDArray[np.float64],
     cfg: ClusterConfig, sample: NDArray[np.floating], pitch: bool = True,
+    keep_level: bool = False,
 ) -> NDArray[np.float64]:
     """The normal of a fitted level (inverse-depth plane ``abc`` through ``sample``, (N, 3)
     of its points or voxel centroids) as the new up, unless it is further than
@@ -473,6 +474,12 @@ def _level_as_up(
     gravity across the view, 1.9° off along it, with an IMU rolled 1.7°); across it, the smear
     at its edges tilts it, and that tilt, about the edge, leaks into a roll where the head is
     turned from the edge (stairs_down at 6.1 s, 6° of yaw: 0.8-1.0° of roll).
+
+    With ``keep_level``, a level long enough to correct the pitch by degrees corrects it only
+    if at least as many of its points lie on one height along the new up as along ``up``
+    (``_level_consensus``): least squares follow whatever joined the ground, a step's far
+    level that the offset vote merged into it (curb_up 2.3 m before the kerb, an IMU 1.1° off:
+    fitted 4.7° off, then 5.3°). A strip's correction is bounded already.
     """
     normal, _ = plane_from_abc(abc[None, :])
     fitted = normal[0] * np.sign(normal[0] @ up)
@@ -489,6 +496,9 @@ def _level_as_up(
         body = np.array([tilt[0], body[1], tilt[1]])
         fitted = rotation.T @ (body / np.linalg.norm(body))
     if fitted @ anchor < np.cos(np.radians(cfg.up_correction_max_deg)):
+        return up
+    if keep_level and pitch and not strip and (
+            _level_consensus(sample, fitted, cfg) < _level_consensus(sample, up, cfg)):
         return up
     return np.asarray(fitted, dtype=np.float64)
 
@@ -589,20 +599,10 @@ def _refined_up(
     if not ok:
         return up
     fitted = gather(points, idx[::stride]).astype(np.float64)
-    new_up = _level_as_up(np.array([a, b, c]), up, anchor, cfg, fitted, pitch)
-    long = pitch and _span(fitted[:, 2]) >= cfg.up_min_span_m
-    if long and new_up is not up and _level_consensus(fitted, new_up, cfg) < _level_consensus(
-            fitted, up, cfg):
-        # A level long enough to correct the pitch by degrees is fitted by least squares,
-        # which follow whatever joined the ground: a step's far level that the offset vote
-        # merged into it (curb_up 2.3 m before the kerb, an IMU 1.1° off: fitted 4.7° off, then
-        # 5.3°). Level to the corrected up, fewer of its points would lie on one height than to
-        # the up it was given: the given up stands. (A strip's correction is bounded already.)
-        return up
-    return new_up
+    return _level_as_up(np.array([a, b, c]), up, anchor, cfg, fitted, pitch, keep_level=True)
 
 
-def _level_consensus(sample: NDArray[np.float64], up: NDArray[np.float64],
+def _level_consensus(sample: NDArray[np.floating], up: NDArray[np.float64],
                      cfg: ClusterConfig) -> int:
     """How many of a level's (N, 3) points lie on one height along ``up``: within a voxel's
     offset uncertainty (``offset_sigma_m`` at 1 m, growing with depth squared) of the best of
